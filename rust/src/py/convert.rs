@@ -1,0 +1,206 @@
+//! Checked conversion of Python input into plain Rust buffers, and of results back into numpy.
+//!
+//! Every check names the argument and says what was expected, so a user sees
+//! `obs: expected a float array of shape [T, 29], got shape (300, 28)` instead of a panic.
+//! Wrong kinds of object or dtype raise `TypeError`; wrong shapes, NaN/inf raise `ValueError`.
+
+use numpy::{
+    PyArray1, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray2, PyUntypedArray,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+
+/// A row-major matrix copied out of a numpy array.
+pub struct Matrix<T> {
+    pub data: Vec<T>,
+    pub rows: usize,
+    pub cols: usize,
+}
+
+/// Element types we convert float input into.
+pub trait FromFloat: Copy + Send + Sync + 'static {
+    fn from_f32(v: f32) -> Self;
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+}
+impl FromFloat for f32 {
+    fn from_f32(v: f32) -> Self {
+        v
+    }
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+impl FromFloat for f64 {
+    fn from_f32(v: f32) -> Self {
+        v as f64
+    }
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "object".into())
+}
+
+fn shape_str(shape: &[usize]) -> String {
+    let parts: Vec<String> = shape.iter().map(|s| s.to_string()).collect();
+    if parts.len() == 1 {
+        format!("({},)", parts[0])
+    } else {
+        format!("({})", parts.join(", "))
+    }
+}
+
+fn dtype_name(arr: &Bound<'_, PyUntypedArray>) -> String {
+    arr.dtype()
+        .str()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// `name` must be a 2-D numpy float array (float32 or float64) with `cols` columns when given,
+/// finite everywhere. `expected` describes the shape for messages, e.g. `"[T, 29]"`.
+pub fn float_matrix<T: FromFloat>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    cols: Option<usize>,
+    expected: &str,
+) -> PyResult<Matrix<T>> {
+    let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "{name}: expected a numpy float array of shape {expected}, got {}",
+            type_name(obj)
+        ))
+    })?;
+    let shape = arr.shape().to_vec();
+    if shape.len() != 2 || cols.is_some_and(|c| shape[1] != c) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected a float array of shape {expected}, got shape {}",
+            shape_str(&shape)
+        )));
+    }
+    let (rows, ncols) = (shape[0], shape[1]);
+    let dt = arr.dtype();
+    let py = obj.py();
+    let data: Vec<T> = if dt.is_equiv_to(&numpy::dtype::<f32>(py)) {
+        let ro: PyReadonlyArray2<'_, f32> = obj.extract()?;
+        match ro.as_slice() {
+            Ok(s) => s.iter().map(|&v| T::from_f32(v)).collect(),
+            Err(_) => ro.as_array().iter().map(|&v| T::from_f32(v)).collect(),
+        }
+    } else if dt.is_equiv_to(&numpy::dtype::<f64>(py)) {
+        let ro: PyReadonlyArray2<'_, f64> = obj.extract()?;
+        match ro.as_slice() {
+            Ok(s) => s.iter().map(|&v| T::from_f64(v)).collect(),
+            Err(_) => ro.as_array().iter().map(|&v| T::from_f64(v)).collect(),
+        }
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected a float32 or float64 array of shape {expected}, got dtype {}",
+            dtype_name(arr)
+        )));
+    };
+    check_finite_f(&data, ncols.max(1), name)?;
+    Ok(Matrix {
+        data,
+        rows,
+        cols: ncols,
+    })
+}
+
+/// A 1-D float vector of length `len` (when given): a numpy float array or a sequence of numbers.
+pub fn float_vector(obj: &Bound<'_, PyAny>, name: &str, len: Option<usize>) -> PyResult<Vec<f64>> {
+    let expected = match len {
+        Some(n) => format!("[{n}]"),
+        None => "[n]".to_string(),
+    };
+    let values: Vec<f64> = if let Ok(arr) = obj.cast::<PyUntypedArray>() {
+        let shape = arr.shape().to_vec();
+        if shape.len() != 1 {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected a 1-D float array of shape {expected}, got shape {}",
+                shape_str(&shape)
+            )));
+        }
+        let kind = arr.dtype().kind();
+        if kind != b'f' && kind != b'i' && kind != b'u' {
+            return Err(PyTypeError::new_err(format!(
+                "{name}: expected a float array of shape {expected}, got dtype {}",
+                dtype_name(arr)
+            )));
+        }
+        let as_f64 = arr.call_method1("astype", ("float64",))?;
+        let ro: numpy::PyReadonlyArray1<'_, f64> = as_f64.extract()?;
+        ro.as_array().to_vec()
+    } else if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected a sequence of {expected} floats, got str"
+        )));
+    } else {
+        obj.extract::<Vec<f64>>().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "{name}: expected a sequence of {expected} floats, got {}",
+                type_name(obj)
+            ))
+        })?
+    };
+    if let Some(n) = len {
+        if values.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected {n} values, got {}",
+                values.len()
+            )));
+        }
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: contains NaN or inf (element {i})"
+        )));
+    }
+    Ok(values)
+}
+
+/// Raise `ValueError` naming the first non-finite value's row.
+pub fn check_finite_f<T: FromFloat>(data: &[T], cols: usize, name: &str) -> PyResult<()> {
+    let bad = data.iter().position(|&v| !v.to_f64().is_finite());
+    match bad {
+        Some(i) => Err(PyValueError::new_err(format!(
+            "{name}: contains NaN or inf (row {}, column {})",
+            i / cols,
+            i % cols
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A row-major `Vec` as a numpy array of shape `[rows, cols]`, without copying.
+pub fn to_numpy_2d<'py, T: numpy::Element>(
+    py: Python<'py>,
+    data: Vec<T>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Bound<'py, PyAny>> {
+    let flat = PyArray1::from_vec(py, data);
+    Ok(flat.reshape([rows, cols])?.into_any())
+}
+
+/// Require `value > 0` for a size-like argument.
+pub fn positive(value: usize, name: &str) -> PyResult<usize> {
+    if value == 0 {
+        Err(PyValueError::new_err(format!("{name}: must be > 0, got 0")))
+    } else {
+        Ok(value)
+    }
+}

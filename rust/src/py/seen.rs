@@ -1,0 +1,4 @@
+use pyo3::prelude::*;
+
+#[pyclass(module = "rsd._core")]
+pub struct SeenBuffer {}
