@@ -1,0 +1,95 @@
+"""The paper's environments in the D4RL frame, on Gymnasium-Robotics (SPEC §1, §12).
+
+=================  =========================  ====  ====  ===========================================
+name               Gymnasium id               obs   act   what
+=================  =========================  ====  ====  ===========================================
+pointmaze-large    rsd/PointMazeLarge-v0      4     2     D4RL maze2d-large-v1
+antmaze-medium     rsd/AntMazeMedium-v0       29    8     D4RL antmaze-medium-diverse-v0 (D4RL ant)
+antmaze-large      rsd/AntMazeLarge-v0        29    8     D4RL antmaze-large-diverse-v0 (D4RL ant)
+ant                rsd/Ant-v0                 29    8     open-floor Ant of LSD / METRA
+=================  =========================  ====  ====  ===========================================
+
+Every env is a continuing task (reward 0, never terminates), truncated after ``max_episode_steps``
+(300 by default), seeded by its own generator, and reports ``info["xy"]`` in the D4RL frame. Importing
+this package registers the Gymnasium ids, so ``gymnasium.make("rsd/AntMazeLarge-v0")`` works too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+
+from rsd.envs._base import D4RLFrameEnv
+from rsd.envs.maze import (
+    MazeGeometry,
+    antmaze_to_pointmaze,
+    draw,
+    maze_geometry,
+    pointmaze_to_antmaze,
+    zero_shot_goals,
+)
+
+DEFAULT_MAX_EPISODE_STEPS = 300
+
+#: name → (Gymnasium id, entry point, constructor kwargs)
+_REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "pointmaze-large": ("rsd/PointMazeLarge-v0", "rsd.envs.pointmaze:PointMazeEnv", {}),
+    "antmaze-medium": ("rsd/AntMazeMedium-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "medium"}),
+    "antmaze-large": ("rsd/AntMazeLarge-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "large"}),
+    "ant": ("rsd/Ant-v0", "rsd.envs.ant:AntEnv", {}),
+}
+
+ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+
+
+def gym_id(name: str) -> str:
+    """The Gymnasium id of env ``name`` (e.g. ``antmaze-large`` → ``rsd/AntMazeLarge-v0``)."""
+    return _REGISTRY[check_name(name)][0]
+
+
+def check_name(name: str) -> str:
+    """``name`` if it is one of :data:`ENV_NAMES`, else ValueError listing them."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown env {name!r}; valid names are: {', '.join(ENV_NAMES)}")
+    return name
+
+
+def register_envs() -> None:
+    """Register the Gymnasium ids (idempotent; done on import)."""
+    for gid, entry_point, kwargs in _REGISTRY.values():
+        if gid not in gymnasium.registry:
+            gymnasium.register(gid, entry_point=entry_point, kwargs=kwargs,
+                               max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
+
+
+def make_env(name: str, seed: int | None = None,
+             max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS) -> gymnasium.Env[Any, Any]:
+    """Build env ``name`` (one of :data:`ENV_NAMES`), truncated after ``max_episode_steps`` steps.
+
+    ``seed`` seeds the env's reset noise; later ``reset()`` calls continue that stream. The result is the
+    usual ``gymnasium.make`` stack; ``env.unwrapped`` is the :class:`D4RLFrameEnv`.
+    """
+    gid = gym_id(name)
+    if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
+    return gymnasium.make(gid, max_episode_steps=max_episode_steps, seed=seed)
+
+
+register_envs()
+
+__all__ = [
+    "DEFAULT_MAX_EPISODE_STEPS",
+    "ENV_NAMES",
+    "D4RLFrameEnv",
+    "MazeGeometry",
+    "antmaze_to_pointmaze",
+    "check_name",
+    "draw",
+    "gym_id",
+    "make_env",
+    "maze_geometry",
+    "pointmaze_to_antmaze",
+    "register_envs",
+    "zero_shot_goals",
+]

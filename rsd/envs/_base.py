@@ -1,0 +1,130 @@
+"""The common shape of our envs: a Gymnasium env over one MuJoCo model, plus a batched step kernel.
+
+Each env keeps the Gymnasium(-Robotics) env it is built on (``inner``) and steps it through that env's own
+``step`` in :meth:`D4RLFrameEnv.step`. For fast collection (:mod:`rsd.collect`) it also describes one step
+as plain array operations on ``(qpos, qvel)`` rows — :meth:`controls`, :attr:`qvel_limit`,
+:attr:`frame_skip`, :meth:`observe`, :meth:`xy` — so that many copies of the model can be stepped with
+``mj_step`` directly. ``tests/test_env_fastpath.py`` checks that both paths give identical trajectories.
+"""
+
+from __future__ import annotations
+
+import os
+from abc import abstractmethod
+from typing import Any, ClassVar
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """A continuing-task MuJoCo env whose observations and ``info["xy"]`` are in the D4RL frame.
+
+    No reward (always 0), never terminates; the episode length is the caller's (a ``TimeLimit`` wrapper,
+    see :func:`rsd.envs.make_env`). Reset noise is drawn from this env's own generator (``self.np_random``,
+    seeded by ``seed=`` at construction or by ``reset(seed=...)``), never from numpy's global state.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    #: Our env name (`rsd.envs.ENV_NAMES`).
+    name: str
+    #: MuJoCo steps per env step.
+    frame_skip: int
+    #: |qvel| is clipped to this before every step (PointMaze), or None.
+    qvel_limit: float | None = None
+
+    def __init__(self, inner: MujocoEnv, obs_dim: int, action_dim: int, xy_offset: FloatArray,
+                 seed: int | None) -> None:
+        self.inner = inner
+        self.model: mujoco.MjModel = inner.model
+        self.data: mujoco.MjData = inner.data
+        self.frame_skip = int(inner.frame_skip)
+        #: Added to the simulator's x, y to give D4RL-frame coordinates.
+        self.xy_offset = np.asarray(xy_offset, dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(action_dim,), dtype=np.float32)
+        self.metadata = {"render_modes": [], "render_fps": int(np.round(1.0 / self.dt))}
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        self._closed = False
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per env step."""
+        return float(self.model.opt.timestep) * self.frame_skip
+
+    # ---- the batched step kernel (works on [..., n] arrays) -------------------------------------------------
+
+    @abstractmethod
+    def controls(self, actions: FloatArray) -> FloatArray:
+        """Policy actions in [-1, 1]^A (float64, shape [..., A]) → MuJoCo ``ctrl`` (shape [..., nu])."""
+
+    @abstractmethod
+    def observe(self, qpos: FloatArray, qvel: FloatArray) -> NDArray[np.float32]:
+        """Observation rows (float32, shape [..., obs_dim]) from state rows."""
+
+    def xy(self, qpos: FloatArray) -> FloatArray:
+        """D4RL-frame (x, y) rows from qpos rows."""
+        return qpos[..., :2] + self.xy_offset
+
+    # ---- the Gymnasium API ----------------------------------------------------------------------------------
+
+    @abstractmethod
+    def _initial_state(self, rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+        """A reset (qpos, qvel) in the simulator frame, drawn from D4RL's reset distribution."""
+
+    @abstractmethod
+    def _advance(self, ctrl: FloatArray) -> None:
+        """One env step through the Gymnasium(-Robotics) env we are built on."""
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        qpos, qvel = self._initial_state(self.np_random)
+        mujoco.mj_resetData(self.model, self.data)
+        self.inner.set_state(qpos, qvel)
+        return self._observation(), self._info()
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        self._advance(self.controls(self.check_action(action)))
+        return self._observation(), 0.0, False, False, self._info()
+
+    def check_action(self, action: Any) -> FloatArray:
+        """``action`` as float64 of shape [A], or ValueError naming what is wrong."""
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be a float array of shape {self.action_space.shape}: {err}") from None
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return a
+
+    def _observation(self) -> NDArray[np.float32]:
+        return self.observe(self.data.qpos, self.data.qvel)
+
+    def _info(self) -> dict[str, Any]:
+        return {"xy": self.xy(self.data.qpos)}
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.inner.close()
+
+
+def remove_quietly(path: str | None) -> None:
+    """Delete a temporary model file once MuJoCo has compiled it (Gymnasium-Robotics leaves them in /tmp)."""
+    if path:
+        try:
+            os.remove(path)
+        except OSError:
+            pass
