@@ -5,7 +5,7 @@
 //! Wrong kinds of object or dtype raise `TypeError`; wrong shapes, NaN/inf raise `ValueError`.
 
 use numpy::{
-    PyArray1, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray2, PyUntypedArray,
+    PyArray1, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -70,6 +70,84 @@ fn dtype_name(arr: &Bound<'_, PyUntypedArray>) -> String {
         .unwrap_or_else(|_| "?".into())
 }
 
+/// `name` must be a numpy float array (float32 or float64; bool too when `allow_bool`), finite
+/// everywhere. Returns the values row-major (C order) and the shape; the caller checks the shape.
+/// `expected` describes the wanted shape for messages, e.g. `"[T, 29]"`.
+pub fn float_array<T: FromFloat>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    expected: &str,
+    allow_bool: bool,
+) -> PyResult<(Vec<T>, Vec<usize>)> {
+    let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "{name}: expected a numpy float array of shape {expected}, got {}",
+            type_name(obj)
+        ))
+    })?;
+    let shape = arr.shape().to_vec();
+    let dt = arr.dtype();
+    let py = obj.py();
+    let data: Vec<T> = if dt.is_equiv_to(&numpy::dtype::<f32>(py)) {
+        let ro: PyReadonlyArrayDyn<'_, f32> = obj.extract()?;
+        match ro.as_slice() {
+            Ok(s) => s.iter().map(|&v| T::from_f32(v)).collect(),
+            Err(_) => ro.as_array().iter().map(|&v| T::from_f32(v)).collect(),
+        }
+    } else if dt.is_equiv_to(&numpy::dtype::<f64>(py)) {
+        let ro: PyReadonlyArrayDyn<'_, f64> = obj.extract()?;
+        match ro.as_slice() {
+            Ok(s) => s.iter().map(|&v| T::from_f64(v)).collect(),
+            Err(_) => ro.as_array().iter().map(|&v| T::from_f64(v)).collect(),
+        }
+    } else if allow_bool && dt.is_equiv_to(&numpy::dtype::<bool>(py)) {
+        let ro: PyReadonlyArrayDyn<'_, bool> = obj.extract()?;
+        ro.as_array()
+            .iter()
+            .map(|&v| T::from_f32(if v { 1.0 } else { 0.0 }))
+            .collect()
+    } else {
+        let kinds = if allow_bool {
+            "float32, float64 or bool"
+        } else {
+            "float32 or float64"
+        };
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected a {kinds} array of shape {expected}, got dtype {}",
+            dtype_name(arr)
+        )));
+    };
+    let cols = if shape.len() >= 2 {
+        shape[1..].iter().product::<usize>().max(1)
+    } else {
+        1
+    };
+    check_finite_f(&data, cols, name)?;
+    Ok((data, shape))
+}
+
+/// Raise `ValueError` unless `shape` matches `want` (`None` = any size on that axis).
+pub fn check_shape(
+    name: &str,
+    shape: &[usize],
+    want: &[Option<usize>],
+    expected: &str,
+) -> PyResult<()> {
+    let ok = shape.len() == want.len()
+        && shape
+            .iter()
+            .zip(want)
+            .all(|(s, w)| w.is_none_or(|w| *s == w));
+    if ok {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name}: expected a float array of shape {expected}, got shape {}",
+            shape_str(shape)
+        )))
+    }
+}
+
 /// `name` must be a 2-D numpy float array (float32 or float64) with `cols` columns when given,
 /// finite everywhere. `expected` describes the shape for messages, e.g. `"[T, 29]"`.
 pub fn float_matrix<T: FromFloat>(
@@ -78,45 +156,15 @@ pub fn float_matrix<T: FromFloat>(
     cols: Option<usize>,
     expected: &str,
 ) -> PyResult<Matrix<T>> {
-    let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "{name}: expected a numpy float array of shape {expected}, got {}",
-            type_name(obj)
-        ))
-    })?;
-    let shape = arr.shape().to_vec();
-    if shape.len() != 2 || cols.is_some_and(|c| shape[1] != c) {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected a float array of shape {expected}, got shape {}",
-            shape_str(&shape)
-        )));
+    // Check the shape before converting, so a wrong shape is reported as such even for huge input.
+    if let Ok(arr) = obj.cast::<PyUntypedArray>() {
+        check_shape(name, arr.shape(), &[None, cols], expected)?;
     }
-    let (rows, ncols) = (shape[0], shape[1]);
-    let dt = arr.dtype();
-    let py = obj.py();
-    let data: Vec<T> = if dt.is_equiv_to(&numpy::dtype::<f32>(py)) {
-        let ro: PyReadonlyArray2<'_, f32> = obj.extract()?;
-        match ro.as_slice() {
-            Ok(s) => s.iter().map(|&v| T::from_f32(v)).collect(),
-            Err(_) => ro.as_array().iter().map(|&v| T::from_f32(v)).collect(),
-        }
-    } else if dt.is_equiv_to(&numpy::dtype::<f64>(py)) {
-        let ro: PyReadonlyArray2<'_, f64> = obj.extract()?;
-        match ro.as_slice() {
-            Ok(s) => s.iter().map(|&v| T::from_f64(v)).collect(),
-            Err(_) => ro.as_array().iter().map(|&v| T::from_f64(v)).collect(),
-        }
-    } else {
-        return Err(PyTypeError::new_err(format!(
-            "{name}: expected a float32 or float64 array of shape {expected}, got dtype {}",
-            dtype_name(arr)
-        )));
-    };
-    check_finite_f(&data, ncols.max(1), name)?;
+    let (data, shape) = float_array::<T>(obj, name, expected, false)?;
     Ok(Matrix {
         data,
-        rows,
-        cols: ncols,
+        rows: shape[0],
+        cols: shape[1],
     })
 }
 
@@ -196,11 +244,21 @@ pub fn to_numpy_2d<'py, T: numpy::Element>(
     Ok(flat.reshape([rows, cols])?.into_any())
 }
 
-/// Require `value > 0` for a size-like argument.
-pub fn positive(value: usize, name: &str) -> PyResult<usize> {
-    if value == 0 {
-        Err(PyValueError::new_err(format!("{name}: must be > 0, got 0")))
+/// Require `value > 0` for a size-like argument (taken as i64 so that a negative number is a
+/// `ValueError` naming the argument rather than an `OverflowError`).
+pub fn positive(value: i64, name: &str) -> PyResult<usize> {
+    if value <= 0 {
+        Err(PyValueError::new_err(format!(
+            "{name}: must be > 0, got {value}"
+        )))
     } else {
-        Ok(value)
+        usize::try_from(value)
+            .map_err(|_| PyValueError::new_err(format!("{name}: {value} is too large")))
     }
+}
+
+/// Require `0 <= value < 2**64` for a seed.
+pub fn seed(value: i128, name: &str) -> PyResult<u64> {
+    u64::try_from(value)
+        .map_err(|_| PyValueError::new_err(format!("{name}: must be in [0, 2**64), got {value}")))
 }

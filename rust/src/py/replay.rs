@@ -1,4 +1,357 @@
-use pyo3::prelude::*;
+//! Python class `TransitionBuffer` over [`crate::replay::TransitionBuffer`].
 
+use std::path::PathBuf;
+
+use numpy::{
+    PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::convert::{check_shape, float_array, positive, seed as seed_arg};
+use crate::replay::{self, BatchMut, Dims, PathRef};
+
+/// FIFO replay ring of transitions, columns stored as contiguous f32 (SPEC §3).
 #[pyclass(module = "rsd._core")]
-pub struct TransitionBuffer {}
+pub struct TransitionBuffer {
+    inner: replay::TransitionBuffer,
+}
+
+/// The columns of one or more paths, converted and shape-checked.
+struct Columns {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<f32>,
+    skills: Vec<f32>,
+    dones: Vec<f32>,
+    /// Paths (1 for `add_path`) and steps per path.
+    b: usize,
+    t: usize,
+}
+
+impl TransitionBuffer {
+    /// Convert `obs, next_obs, actions, skills, dones` of shape `lead + [·]` where `lead` is `[T]`
+    /// (`batched = false`) or `[B, T]`. A skill may also be given once per path (`[d]` / `[B, d]`),
+    /// and dones may omit their trailing axis of 1.
+    fn columns(&self, args: [&Bound<'_, PyAny>; 5], batched: bool) -> PyResult<Columns> {
+        let d = self.inner.dims();
+        let [obs, next_obs, actions, skills, dones] = args;
+        let lead = if batched { "B, T" } else { "T" };
+        let (obs_v, shape) =
+            float_array::<f32>(obs, "obs", &format!("[{lead}, {}]", d.obs), false)?;
+        let nlead = if batched { 2 } else { 1 };
+        let mut want: Vec<Option<usize>> = vec![None; nlead];
+        want.push(Some(d.obs));
+        check_shape("obs", &shape, &want, &format!("[{lead}, {}]", d.obs))?;
+        let (b, t) = if batched {
+            (shape[0], shape[1])
+        } else {
+            (1, shape[0])
+        };
+        if t == 0 || b == 0 {
+            return Err(PyValueError::new_err(format!(
+                "obs: a path needs at least one transition, got shape {shape:?}"
+            )));
+        }
+        let lead_shape: Vec<Option<usize>> = if batched {
+            vec![Some(b), Some(t)]
+        } else {
+            vec![Some(t)]
+        };
+        let exact = |name: &str, obj: &Bound<'_, PyAny>, width: usize| -> PyResult<Vec<f32>> {
+            let expected = if batched {
+                format!("[{b}, {t}, {width}]")
+            } else {
+                format!("[{t}, {width}]")
+            };
+            let (v, shape) = float_array::<f32>(obj, name, &expected, false)?;
+            let mut want = lead_shape.clone();
+            want.push(Some(width));
+            check_shape(name, &shape, &want, &expected)?;
+            Ok(v)
+        };
+        let next_obs_v = exact("next_obs", next_obs, d.obs)?;
+        let actions_v = exact("actions", actions, d.action)?;
+
+        // Skills: per step, or once per path (broadcast over T).
+        let per_path = if batched {
+            format!("[{b}, {}]", d.skill)
+        } else {
+            format!("[{}]", d.skill)
+        };
+        let per_step = if batched {
+            format!("[{b}, {t}, {}]", d.skill)
+        } else {
+            format!("[{t}, {}]", d.skill)
+        };
+        let expected = format!("{per_step} or {per_path}");
+        let (sk, sshape) = float_array::<f32>(skills, "skills", &expected, false)?;
+        let skills_v = if sshape.len() == nlead + 1 {
+            let mut want = lead_shape.clone();
+            want.push(Some(d.skill));
+            check_shape("skills", &sshape, &want, &expected)?;
+            sk
+        } else {
+            let mut want: Vec<Option<usize>> = if batched { vec![Some(b)] } else { vec![] };
+            want.push(Some(d.skill));
+            check_shape("skills", &sshape, &want, &expected)?;
+            let mut out = Vec::with_capacity(b * t * d.skill);
+            for row in sk.chunks_exact(d.skill) {
+                for _ in 0..t {
+                    out.extend_from_slice(row);
+                }
+            }
+            out
+        };
+
+        // Dones: float or bool, with or without a trailing axis of 1.
+        let expected = if batched {
+            format!("[{b}, {t}]")
+        } else {
+            format!("[{t}]")
+        };
+        let (dn, dshape) = float_array::<f32>(dones, "dones", &expected, true)?;
+        let mut flat = lead_shape.clone();
+        let ok = check_shape("dones", &dshape, &flat, &expected).is_ok() || {
+            flat.push(Some(1));
+            check_shape("dones", &dshape, &flat, &expected).is_ok()
+        };
+        if !ok {
+            check_shape("dones", &dshape, &lead_shape, &expected)?;
+        }
+        Ok(Columns {
+            obs: obs_v,
+            next_obs: next_obs_v,
+            actions: actions_v,
+            skills: skills_v,
+            dones: dn,
+            b,
+            t,
+        })
+    }
+
+    fn add_columns(&mut self, py: Python<'_>, c: Columns) -> PyResult<()> {
+        let d = self.inner.dims();
+        let inner = &mut self.inner;
+        py.detach(|| {
+            for p in 0..c.b {
+                // Rows of path p in a column of width w.
+                let rows = |w: usize| p * c.t * w..(p + 1) * c.t * w;
+                let path = PathRef {
+                    obs: &c.obs[rows(d.obs)],
+                    next_obs: &c.next_obs[rows(d.obs)],
+                    actions: &c.actions[rows(d.action)],
+                    skills: &c.skills[rows(d.skill)],
+                    dones: &c.dones[rows(1)],
+                    t: c.t,
+                };
+                inner.add_path(&path)?;
+            }
+            Ok::<(), crate::error::CoreError>(())
+        })?;
+        Ok(())
+    }
+
+    fn batch_dict<'py>(&self, py: Python<'py>, slots: &[usize]) -> PyResult<Bound<'py, PyDict>> {
+        let d = self.inner.dims();
+        let m = slots.len();
+        // SAFETY (all `new` + `as_slice_mut` below): the arrays are freshly allocated, C-contiguous,
+        // not yet visible to Python, and every element is written by `gather` before they are returned.
+        let obs = unsafe { PyArray2::<f32>::new(py, [m, d.obs], false) };
+        let next_obs = unsafe { PyArray2::<f32>::new(py, [m, d.obs], false) };
+        let actions = unsafe { PyArray2::<f32>::new(py, [m, d.action], false) };
+        let skills = unsafe { PyArray2::<f32>::new(py, [m, d.skill], false) };
+        let s0 = unsafe { PyArray2::<f32>::new(py, [m, d.obs], false) };
+        let dones = unsafe { PyArray1::<f32>::new(py, [m], false) };
+        {
+            let mut out = unsafe {
+                BatchMut {
+                    obs: obs.as_slice_mut()?,
+                    next_obs: next_obs.as_slice_mut()?,
+                    actions: actions.as_slice_mut()?,
+                    skills: skills.as_slice_mut()?,
+                    s0: s0.as_slice_mut()?,
+                    dones: dones.as_slice_mut()?,
+                }
+            };
+            let inner = &self.inner;
+            py.detach(|| inner.gather(slots, &mut out));
+        }
+        let dict = PyDict::new(py);
+        dict.set_item("obs", obs)?;
+        dict.set_item("next_obs", next_obs)?;
+        dict.set_item("actions", actions)?;
+        dict.set_item("skills", skills)?;
+        dict.set_item("s0", s0)?;
+        dict.set_item("dones", dones)?;
+        Ok(dict)
+    }
+}
+
+#[pymethods]
+impl TransitionBuffer {
+    #[new]
+    #[pyo3(signature = (capacity, obs_dim, action_dim, skill_dim, seed = 0))]
+    fn new(
+        capacity: i64,
+        obs_dim: i64,
+        action_dim: i64,
+        skill_dim: i64,
+        seed: i128,
+    ) -> PyResult<Self> {
+        let dims = Dims {
+            capacity: positive(capacity, "capacity")?,
+            obs: positive(obs_dim, "obs_dim")?,
+            action: positive(action_dim, "action_dim")?,
+            skill: positive(skill_dim, "skill_dim")?,
+        };
+        Ok(TransitionBuffer {
+            inner: replay::TransitionBuffer::new(dims, seed_arg(seed, "seed")?)?,
+        })
+    }
+
+    /// Append one path: `obs, next_obs [T, obs_dim]`, `actions [T, action_dim]`,
+    /// `skills [T, skill_dim]` (or `[skill_dim]`, one skill for the path), `dones [T]` (or `[T, 1]`).
+    fn add_path(
+        &mut self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyAny>,
+        next_obs: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        skills: &Bound<'_, PyAny>,
+        dones: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let c = self.columns([obs, next_obs, actions, skills, dones], false)?;
+        self.add_columns(py, c)
+    }
+
+    /// Append B paths of equal length T at once: every argument with a leading `[B, T]`
+    /// (skills may be `[B, skill_dim]`). Nothing is added if any argument is invalid.
+    fn add_paths(
+        &mut self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyAny>,
+        next_obs: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        skills: &Bound<'_, PyAny>,
+        dones: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let c = self.columns([obs, next_obs, actions, skills, dones], true)?;
+        self.add_columns(py, c)
+    }
+
+    /// `batch_size` transitions drawn uniformly with replacement: a dict of float32 arrays
+    /// `obs, next_obs, actions, skills, s0 [batch, ·]` and `dones [batch]`.
+    fn sample<'py>(&mut self, py: Python<'py>, batch_size: i64) -> PyResult<Bound<'py, PyDict>> {
+        let batch_size = positive(batch_size, "batch_size")?;
+        let slots = self.inner.draw_indices(batch_size)?;
+        self.batch_dict(py, &slots)
+    }
+
+    /// The transitions at the given slot indices (int array, each `< len(buffer)`), as `sample` returns them.
+    fn get<'py>(
+        &self,
+        py: Python<'py>,
+        indices: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let arr = indices.cast::<PyUntypedArray>().ok();
+        let kind_ok = arr
+            .as_ref()
+            .is_some_and(|a| matches!(a.dtype().kind(), b'i' | b'u') && a.ndim() == 1);
+        if !kind_ok {
+            return Err(pyo3::exceptions::PyTypeError::new_err(
+                "indices: expected a 1-D numpy integer array",
+            ));
+        }
+        let v: Vec<i64> = indices
+            .call_method1("astype", ("int64",))?
+            .extract::<numpy::PyReadonlyArray1<'_, i64>>()?
+            .as_array()
+            .to_vec();
+        let slots = v
+            .iter()
+            .map(|&i| {
+                usize::try_from(i)
+                    .map_err(|_| PyValueError::new_err(format!("indices: {i} is negative")))
+            })
+            .collect::<PyResult<Vec<usize>>>()?;
+        self.inner.check_slots(&slots)?;
+        self.batch_dict(py, &slots)
+    }
+
+    /// Position of each slot in FIFO order (0 = oldest transition).
+    fn age_order(&self, slot: usize) -> PyResult<usize> {
+        self.inner.check_slots(&[slot])?;
+        Ok(self.inner.age_order(slot))
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn capacity(&self) -> usize {
+        self.inner.dims().capacity
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.dims().obs
+    }
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.inner.dims().action
+    }
+    #[getter]
+    fn skill_dim(&self) -> usize {
+        self.inner.dims().skill
+    }
+    /// Number of paths added since creation.
+    #[getter]
+    fn paths_added(&self) -> u64 {
+        self.inner.paths_added()
+    }
+    /// Bytes held by the buffer's arrays.
+    #[getter]
+    fn nbytes(&self) -> usize {
+        self.inner.nbytes()
+    }
+
+    /// The sampler's RNG state (four unsigned 64-bit words).
+    fn rng_state(&self) -> [u64; 4] {
+        self.inner.rng_state()
+    }
+
+    fn set_rng_state(&mut self, state: [u64; 4]) -> PyResult<()> {
+        Ok(self.inner.set_rng_state(state)?)
+    }
+
+    fn clear(&mut self) {
+        self.inner.clear();
+    }
+
+    /// Write the whole buffer (contents, FIFO position, RNG state) to `path` atomically.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let inner = &self.inner;
+        Ok(py.detach(|| inner.save(&path))?)
+    }
+
+    /// Read a buffer written by `save`; a truncated, corrupt or foreign file raises ValueError.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<TransitionBuffer> {
+        let inner = py.detach(|| replay::TransitionBuffer::load(&path))?;
+        Ok(TransitionBuffer { inner })
+    }
+
+    fn __repr__(&self) -> String {
+        let d = self.inner.dims();
+        format!(
+            "TransitionBuffer(capacity={}, obs_dim={}, action_dim={}, skill_dim={}, len={})",
+            d.capacity,
+            d.obs,
+            d.action,
+            d.skill,
+            self.inner.len()
+        )
+    }
+}
