@@ -1,10 +1,13 @@
 //! `TransitionBuffer`: the FIFO replay ring of transitions (SPEC §3).
 //!
-//! Columns (`obs`, `next_obs`, `actions`, `skills`, `dones`) are stored contiguously as f32, one row
-//! per slot. The start state `s0` of a transition is the first observation of its path; it is stored
-//! once per path in a small ring of path rows (a 300-step path costs one s0 row instead of 300), and
-//! every slot records the id of the path it belongs to. Paths are written whole; when the ring is full
-//! the oldest transitions are overwritten first.
+//! Each slot is one contiguous f32 row holding its columns side by side:
+//! `obs | next_obs | actions | skills | done | path id (two u32 words)`. Sampling reads random slots,
+//! and one contiguous row costs far fewer cache and TLB misses than five scattered column reads
+//! (measured: `sample(1024)` at 1M capacity, obs 29: ~160 µs with separate column arrays, see
+//! README for the row layout's number). The start state `s0` of a transition is the first
+//! observation of its path; it is stored once per path in a small ring of path rows (a 300-step path
+//! costs one s0 row instead of 300). Paths are written whole; when the ring is full the oldest
+//! transitions are overwritten first.
 //!
 //! Sampling draws slot indices uniformly with replacement from an owned, serialisable RNG, so a buffer
 //! saved and loaded mid-run samples exactly what an uninterrupted one would.
@@ -49,15 +52,33 @@ pub struct BatchMut<'a> {
     pub dones: &'a mut [f32],
 }
 
+impl Dims {
+    /// Offsets of the columns inside a packed row.
+    fn next_obs_at(&self) -> usize {
+        self.obs
+    }
+    fn actions_at(&self) -> usize {
+        2 * self.obs
+    }
+    fn skills_at(&self) -> usize {
+        2 * self.obs + self.action
+    }
+    fn done_at(&self) -> usize {
+        2 * self.obs + self.action + self.skill
+    }
+    fn path_id_at(&self) -> usize {
+        self.done_at() + 1
+    }
+    /// f32 words per slot: the five columns plus the path id as two u32 words.
+    fn row_width(&self) -> usize {
+        self.path_id_at() + 2
+    }
+}
+
 pub struct TransitionBuffer {
     dims: Dims,
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
-    actions: Vec<f32>,
-    skills: Vec<f32>,
-    dones: Vec<f32>,
-    /// Path id of the transition in each slot.
-    path_of: Vec<u64>,
+    /// `capacity` packed rows of `dims.row_width()` words.
+    rows: Vec<f32>,
     /// Start states, row `id % path_slots` for path `id`; grows when more paths are live than rows.
     s0: Vec<f32>,
     path_slots: usize,
@@ -69,6 +90,38 @@ pub struct TransitionBuffer {
 }
 
 const INITIAL_PATH_SLOTS: usize = 64;
+
+/// A zeroed array of `n` values. Large columns ask the kernel for transparent huge pages:
+/// sampling touches random rows, and with 4 KiB pages nearly every row costs a TLB miss
+/// (measured: sample(1024) at 1M capacity spends most of its time in page walks without this).
+fn zeroed_column<T: Copy + Default>(n: usize) -> Vec<T> {
+    let v = vec![T::default(); n];
+    advise_huge_pages(&v);
+    v
+}
+
+fn advise_huge_pages<T>(v: &[T]) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = v.as_ptr() as usize;
+        let end = start + std::mem::size_of_val(v);
+        let aligned = start.div_ceil(HUGE) * HUGE;
+        if end > aligned + HUGE {
+            // SAFETY: the range lies inside the live allocation `v`; madvise only sets a hint and
+            // failure (e.g. THP disabled) is harmless, so its result is ignored.
+            unsafe {
+                libc::madvise(
+                    aligned as *mut libc::c_void,
+                    (end - aligned) / HUGE * HUGE,
+                    libc::MADV_HUGEPAGE,
+                );
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = v;
+}
 
 impl std::fmt::Debug for TransitionBuffer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -94,7 +147,7 @@ impl TransitionBuffer {
         }
         let cap = dims.capacity;
         let total = cap
-            .checked_mul(2 * dims.obs + dims.action + dims.skill + 1)
+            .checked_mul(dims.row_width())
             .and_then(|n| n.checked_mul(4));
         if total.is_none_or(|bytes| bytes > isize::MAX as usize / 2) {
             return core_err!("capacity: {cap} transitions of this size do not fit in memory");
@@ -103,12 +156,7 @@ impl TransitionBuffer {
         // vec![0.0; n] maps zeroed pages lazily: a 3M buffer costs memory only as it fills.
         Ok(TransitionBuffer {
             dims,
-            obs: vec![0.0; cap * dims.obs],
-            next_obs: vec![0.0; cap * dims.obs],
-            actions: vec![0.0; cap * dims.action],
-            skills: vec![0.0; cap * dims.skill],
-            dones: vec![0.0; cap],
-            path_of: vec![0; cap],
+            rows: zeroed_column(cap * dims.row_width()),
             s0: vec![0.0; path_slots * dims.obs],
             path_slots,
             len: 0,
@@ -145,13 +193,7 @@ impl TransitionBuffer {
 
     /// Bytes held by the columns and path rows (what `capacity` costs once full).
     pub fn nbytes(&self) -> usize {
-        4 * (self.obs.len()
-            + self.next_obs.len()
-            + self.actions.len()
-            + self.skills.len()
-            + self.dones.len()
-            + self.s0.len())
-            + 8 * self.path_of.len()
+        4 * (self.rows.len() + self.s0.len())
     }
 
     fn check_path(&self, p: &PathRef<'_>) -> CoreResult<()> {
@@ -189,29 +231,36 @@ impl TransitionBuffer {
         let cap = d.capacity;
         let id = self.next_path_id;
         let skip = p.t.saturating_sub(cap);
-        let mut row = skip;
-        while row < p.t {
-            // Copy the longest run that fits before the ring wraps.
-            let run = (p.t - row).min(cap - self.head);
-            let (h, r) = (self.head, row);
-            copy_rows(&mut self.obs, p.obs, d.obs, h, r, run);
-            copy_rows(&mut self.next_obs, p.next_obs, d.obs, h, r, run);
-            copy_rows(&mut self.actions, p.actions, d.action, h, r, run);
-            copy_rows(&mut self.skills, p.skills, d.skill, h, r, run);
-            copy_rows(&mut self.dones, p.dones, 1, h, r, run);
-            self.path_of[h..h + run].fill(id);
-            self.head = (self.head + run) % cap;
-            self.len = (self.len + run).min(cap);
-            row += run;
+        let w = d.row_width();
+        let (id_lo, id_hi) = (f32::from_bits(id as u32), f32::from_bits((id >> 32) as u32));
+        for step in skip..p.t {
+            let row = &mut self.rows[self.head * w..(self.head + 1) * w];
+            row[..d.obs].copy_from_slice(&p.obs[step * d.obs..(step + 1) * d.obs]);
+            row[d.next_obs_at()..d.actions_at()]
+                .copy_from_slice(&p.next_obs[step * d.obs..(step + 1) * d.obs]);
+            row[d.actions_at()..d.skills_at()]
+                .copy_from_slice(&p.actions[step * d.action..(step + 1) * d.action]);
+            row[d.skills_at()..d.done_at()]
+                .copy_from_slice(&p.skills[step * d.skill..(step + 1) * d.skill]);
+            row[d.done_at()] = p.dones[step];
+            row[d.path_id_at()] = id_lo;
+            row[d.path_id_at() + 1] = id_hi;
+            self.head = (self.head + 1) % cap;
         }
+        self.len = (self.len + (p.t - skip)).min(cap);
         self.next_path_id += 1;
         self.store_s0(id, &p.obs[..d.obs]);
         Ok(())
     }
 
+    fn path_id(&self, slot: usize) -> u64 {
+        let at = slot * self.dims.row_width() + self.dims.path_id_at();
+        (self.rows[at].to_bits() as u64) | ((self.rows[at + 1].to_bits() as u64) << 32)
+    }
+
     fn oldest_live_path(&self) -> u64 {
         let tail = (self.head + self.dims.capacity - self.len) % self.dims.capacity;
-        self.path_of[tail]
+        self.path_id(tail)
     }
 
     fn store_s0(&mut self, id: u64, s0: &[f32]) {
@@ -251,18 +300,30 @@ impl TransitionBuffer {
 
     /// Gather the rows at `slots` (each `< len`) into `out`. Validated by the caller via
     /// [`Self::check_slots`] or produced by [`Self::draw_indices`].
+    ///
+    /// Serial on purpose: splitting a 1024-row gather over two rayon threads measured slower
+    /// (66-83 µs vs 42-48 µs at 1M capacity), the thread hand-off costing more than it overlaps.
     pub fn gather(&self, slots: &[usize], out: &mut BatchMut<'_>) {
         let d = self.dims;
-        gather_rows(&self.obs, d.obs, slots, out.obs);
-        gather_rows(&self.next_obs, d.obs, slots, out.next_obs);
-        gather_rows(&self.actions, d.action, slots, out.actions);
-        gather_rows(&self.skills, d.skill, slots, out.skills);
-        gather_rows(&self.dones, 1, slots, out.dones);
-        let w = d.obs;
+        let w = d.row_width();
         let ps = self.path_slots as u64;
+        // No software prefetch: the row loads are independent, out-of-order execution already
+        // overlaps their misses, and prefetching 4-32 rows ahead measured 30 % slower.
         for (k, &slot) in slots.iter().enumerate() {
-            let row = (self.path_of[slot] % ps) as usize;
-            out.s0[k * w..(k + 1) * w].copy_from_slice(&self.s0[row * w..(row + 1) * w]);
+            let row = &self.rows[slot * w..(slot + 1) * w];
+            out.obs[k * d.obs..(k + 1) * d.obs].copy_from_slice(&row[..d.obs]);
+            out.next_obs[k * d.obs..(k + 1) * d.obs]
+                .copy_from_slice(&row[d.next_obs_at()..d.actions_at()]);
+            out.actions[k * d.action..(k + 1) * d.action]
+                .copy_from_slice(&row[d.actions_at()..d.skills_at()]);
+            out.skills[k * d.skill..(k + 1) * d.skill]
+                .copy_from_slice(&row[d.skills_at()..d.done_at()]);
+            out.dones[k] = row[d.done_at()];
+            let id = (row[d.path_id_at()].to_bits() as u64)
+                | ((row[d.path_id_at() + 1].to_bits() as u64) << 32);
+            let s0_row = (id % ps) as usize;
+            out.s0[k * d.obs..(k + 1) * d.obs]
+                .copy_from_slice(&self.s0[s0_row * d.obs..(s0_row + 1) * d.obs]);
         }
     }
 
@@ -289,54 +350,12 @@ impl TransitionBuffer {
     }
 }
 
-fn copy_rows(
-    dst: &mut [f32],
-    src: &[f32],
-    width: usize,
-    dst_row: usize,
-    src_row: usize,
-    rows: usize,
-) {
-    dst[dst_row * width..(dst_row + rows) * width]
-        .copy_from_slice(&src[src_row * width..(src_row + rows) * width]);
-}
-
-/// Prefetch distance (rows) for the random gathers: enough to keep several cache misses in flight.
-const PREFETCH_AHEAD: usize = 8;
-
-#[inline(always)]
-fn prefetch(ptr: *const f32) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: prefetching is a hint; it never faults, even for addresses outside an allocation.
-    unsafe {
-        std::arch::x86_64::_mm_prefetch(ptr as *const i8, std::arch::x86_64::_MM_HINT_T0);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = ptr;
-}
-
-fn gather_rows(src: &[f32], width: usize, slots: &[usize], out: &mut [f32]) {
-    let base = src.as_ptr();
-    for (k, &slot) in slots.iter().enumerate() {
-        if let Some(&ahead) = slots.get(k + PREFETCH_AHEAD) {
-            // wrapping_add: computing the address is safe even if it were out of bounds.
-            let p = base.wrapping_add(ahead * width);
-            prefetch(p);
-            if width > 16 {
-                prefetch(p.wrapping_add(16));
-                prefetch(p.wrapping_add(width - 1));
-            }
-        }
-        out[k * width..(k + 1) * width].copy_from_slice(&src[slot * width..(slot + 1) * width]);
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // File format (version 1), little-endian:
 //   magic "RSDTBUF\0" | u32 version | u32 reserved
 //   header: capacity, obs, action, skill, len, head, next_path_id, path_slots (u64 each), rng [u64; 4]
-//   sections, each the filled slots `0..filled` (filled = len, or capacity once it wrapped):
-//     obs, next_obs, actions, skills, dones (f32), path_of (u64), then s0 (f32, path_slots rows)
+//   sections: the packed rows of the filled slots `0..filled` (filled = len, or capacity once it
+//     wrapped), then s0 (f32, path_slots rows)
 //   trailer: u64 checksum over header and sections | magic "RSDTEND\0"
 // Written to a temporary file in the same folder, fsynced, then renamed over the target.
 // ---------------------------------------------------------------------------------------------
@@ -496,12 +515,7 @@ impl TransitionBuffer {
         version[..4].copy_from_slice(&VERSION.to_le_bytes());
         w.put(&version)?;
         w.put(u64_bytes(&self.header_words()))?;
-        w.put(f32_bytes(&self.obs[..n * d.obs]))?;
-        w.put(f32_bytes(&self.next_obs[..n * d.obs]))?;
-        w.put(f32_bytes(&self.actions[..n * d.action]))?;
-        w.put(f32_bytes(&self.skills[..n * d.skill]))?;
-        w.put(f32_bytes(&self.dones[..n]))?;
-        w.put(u64_bytes(&self.path_of[..n]))?;
+        w.put(f32_bytes(&self.rows[..n * d.row_width()]))?;
         w.put(f32_bytes(&self.s0))?;
         let sum = w.sum.0;
         w.inner.write_all(&sum.to_le_bytes())?;
@@ -550,7 +564,7 @@ impl TransitionBuffer {
             as_usize(head, "head")?,
             as_usize(path_slots, "path_slots")?,
         );
-        let row_bytes = (2 * dims.obs + dims.action + dims.skill + 1) as u64 * 4 + 8;
+        let row_bytes = dims.row_width() as u64 * 4;
         let sane = dims.capacity > 0
             && dims.obs > 0
             && dims.action > 0
@@ -585,24 +599,11 @@ impl TransitionBuffer {
                 file_len - expect
             );
         }
-        r.take(f32_bytes_mut(&mut buf.obs[..n * dims.obs]), "obs", path)?;
         r.take(
-            f32_bytes_mut(&mut buf.next_obs[..n * dims.obs]),
-            "next_obs",
+            f32_bytes_mut(&mut buf.rows[..n * dims.row_width()]),
+            "transitions",
             path,
         )?;
-        r.take(
-            f32_bytes_mut(&mut buf.actions[..n * dims.action]),
-            "actions",
-            path,
-        )?;
-        r.take(
-            f32_bytes_mut(&mut buf.skills[..n * dims.skill]),
-            "skills",
-            path,
-        )?;
-        r.take(f32_bytes_mut(&mut buf.dones[..n]), "dones", path)?;
-        r.take(u64_bytes_mut(&mut buf.path_of[..n]), "path_of", path)?;
         r.take(f32_bytes_mut(&mut buf.s0), "s0", path)?;
         let computed = r.sum.0;
         let mut trailer = [0u8; 16];
@@ -617,7 +618,7 @@ impl TransitionBuffer {
         if u64::from_le_bytes(stored) != computed {
             return core_err!("{shown}: checksum mismatch, the file is corrupt");
         }
-        let live_ok = n == 0 || buf.path_of[..n].iter().all(|&id| id < next_path_id);
+        let live_ok = (0..n).all(|slot| buf.path_id(slot) < next_path_id);
         if !live_ok {
             return core_err!("{shown}: corrupt path table");
         }
