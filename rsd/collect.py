@@ -2,8 +2,7 @@
 
     collector = Collector.make("antmaze-large", num_envs=16, seed=0)      # 300 steps per path
     paths = collector.collect(policy, skills)                             # skills: [16, d]
-    for b in range(paths.num_paths):
-        buffer.add_path(paths.obs[b], paths.next_obs[b], paths.actions[b], paths.skills[b], paths.dones[b])
+    buffer.add_paths(paths.obs, paths.next_obs, paths.actions, paths.skills, paths.dones)   # or add_path per b
     coverage.add(paths.xy[:, 1:].reshape(-1, 2))                          # SPEC §8.1 leaves out the start
 
 Every collect resets all envs (each from its own seeded stream), gives path ``b`` the fixed skill
@@ -21,7 +20,8 @@ Backends (all give identical trajectories; ``tests/test_env_fastpath.py`` checks
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
@@ -214,6 +214,20 @@ def default_threads(env_name: str) -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads (None: leave as is), then restore the old count."""
+    previous = torch.get_num_threads()
+    if n is None or n == previous:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
 def _seeds(seed: int, n: int) -> list[int]:
     """Independent per-env seeds from one seed."""
     return [int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
@@ -224,7 +238,7 @@ class Collector:
 
     def __init__(self, envs: Sequence[gymnasium.Env[Any, Any]], *, max_episode_steps: int | None = None,
                  backend: Backend = "batch", threads: int | None = None,
-                 device: torch.device | str = "cpu") -> None:
+                 device: torch.device | str = "cpu", policy_threads: int | None = 1) -> None:
         if len(envs) == 0:
             raise ValueError("envs must not be empty")
         raw = [env.unwrapped for env in envs]
@@ -244,17 +258,24 @@ class Collector:
         self.threads = default_threads(self.env_name) if threads is None else threads
         if self.threads < 1:
             raise ValueError(f"threads must be at least 1, got {self.threads}")
+        if policy_threads is not None and policy_threads < 1:
+            raise ValueError(f"policy_threads must be at least 1 or None, got {policy_threads}")
+        # A [16, obs] batch through a small MLP is too little work to split: on 2 busy cores two torch
+        # threads made each call ~8x slower (0.42 s vs 0.05 s per 300 calls) and starved MuJoCo's threads.
+        self.policy_threads = policy_threads
         self._stepper = self._make_stepper()
 
     @classmethod
     def make(cls, env_name: str, num_envs: int, *, seed: int = 0,
              max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS, backend: Backend = "batch",
-             threads: int | None = None, device: torch.device | str = "cpu") -> Collector:
+             threads: int | None = None, device: torch.device | str = "cpu",
+             policy_threads: int | None = 1) -> Collector:
         """``num_envs`` envs ``env_name``, seeded with independent streams spawned from ``seed``."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         envs = [make_env(env_name, seed=s, max_episode_steps=max_episode_steps) for s in _seeds(seed, num_envs)]
-        return cls(envs, max_episode_steps=max_episode_steps, backend=backend, threads=threads, device=device)
+        return cls(envs, max_episode_steps=max_episode_steps, backend=backend, threads=threads, device=device,
+                   policy_threads=policy_threads)
 
     def _episode_steps(self, max_episode_steps: int | None) -> int:
         if max_episode_steps is None:
@@ -324,7 +345,7 @@ class Collector:
         skills_t = torch.from_numpy(z).to(self.device)
         current, xy[:, 0] = self._stepper.start()
         obs[:, 0] = current
-        with torch.inference_mode():
+        with torch_threads(self.policy_threads), torch.inference_mode():
             for k in range(t):
                 actions[:, k] = self._act(policy, current, skills_t, bool(deterministic), k)
                 current, xy[:, k + 1] = self._stepper.step(actions[:, k])

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from abc import abstractmethod
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import mujoco
@@ -32,7 +32,7 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     seeded by ``seed=`` at construction or by ``reset(seed=...)``), never from numpy's global state.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium's own declaration
 
     #: Our env name (`rsd.envs.ENV_NAMES`).
     name: str

@@ -1,7 +1,7 @@
 """``antmaze-medium`` and ``antmaze-large``: D4RL antmaze rebuilt on Gymnasium-Robotics' AntMaze (SPEC §1.2, §12).
 
 Gymnasium's ant model differs from D4RL's in four places (SPEC §12.3); we edit Gymnasium's own ``ant.xml``
-at load time with MuJoCo's ``MjSpec`` API to D4RL's values — timestep 0.02 (RK4 in both), every geom's
+at load time to D4RL's values — timestep 0.02 (RK4 in both), every geom's
 contact ``solref=(.02, 1)`` and ``solimp=(.8, .8, .01)``, 8 motors with gear 1 and ``ctrlrange ±30`` — so
 with frame_skip 5 one env step is 0.1 s and the policy's [-1, 1] action maps to ±30 torque, as D4RL's
 ``NormalizedBoxEnv`` does. The rest of the model (bodies, joints, ranges, armature, damping, friction,
@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from xml.etree import ElementTree
 import gymnasium
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -44,19 +44,40 @@ ANT_QVEL_DIM = 14
 def d4rl_ant_xml(source: str = GYMNASIUM_ANT_XML) -> str:
     """Gymnasium's ant model with D4RL's physics, as MJCF text.
 
-    The default geom class is edited too, so the wall boxes Gymnasium-Robotics appends to the world later
-    inherit D4RL's contact parameters, as D4RL's own walls do.
+    Edited as XML rather than through ``MjSpec.to_xml``, which rewrites the geometry with 6 significant
+    digits (leg masses then differ from Gymnasium's by ~2e-6). The contact parameters go on the default
+    geom class, which every geom of the file uses, and so do the wall boxes Gymnasium-Robotics appends to
+    the world later, as D4RL's own walls do.
     """
-    spec = mujoco.MjSpec.from_file(source)
-    spec.option.timestep = D4RL_TIMESTEP
-    # Geoms already in the file got their values from the default class when parsed: edit both.
-    for geom in [spec.default.geom, *spec.geoms]:
-        geom.solref = list(D4RL_SOLREF)
-        geom.solimp = list(D4RL_SOLIMP)
-    for motor in spec.actuators:
-        motor.gear = [D4RL_GEAR, 0.0, 0.0, 0.0, 0.0, 0.0]
-        motor.ctrlrange = [-D4RL_CTRL_LIMIT, D4RL_CTRL_LIMIT]
-    return str(spec.to_xml())
+    tree = ElementTree.parse(source)
+    root = tree.getroot()
+    option = _one(root, "option")
+    option.set("timestep", repr(D4RL_TIMESTEP))
+    default_geom = _one(root, "default/geom")
+    default_geom.set("solref", _floats(D4RL_SOLREF))
+    default_geom.set("solimp", _floats(D4RL_SOLIMP))
+    for geom in root.iter("geom"):
+        if geom is not default_geom and ("solref" in geom.attrib or "solimp" in geom.attrib):
+            raise ValueError(f"{source}: geom {geom.get('name')!r} overrides the contact defaults")
+    motors = root.findall("actuator/motor")
+    if len(motors) != 8:
+        raise ValueError(f"{source}: expected 8 motors, found {len(motors)}")
+    for motor in motors:
+        motor.set("gear", repr(D4RL_GEAR))
+        motor.set("ctrlrange", _floats((-D4RL_CTRL_LIMIT, D4RL_CTRL_LIMIT)))
+        motor.set("ctrllimited", "true")
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+def _one(root: ElementTree.Element, path: str) -> ElementTree.Element:
+    found = root.findall(path)
+    if len(found) != 1:
+        raise ValueError(f"Gymnasium's ant model: expected one <{path}>, found {len(found)}")
+    return found[0]
+
+
+def _floats(values: tuple[float, ...]) -> str:
+    return " ".join(repr(float(v)) for v in values)
 
 
 def gym_map(geometry: MazeGeometry) -> list[list[int]]:

@@ -96,13 +96,14 @@ class MazeGeometry:
         return np.asarray(self.origin) + self.cell_size * xy
 
     def cell_centre(self, i: int, j: int) -> NDArray[np.float64]:
-        return self.cell_centres([(i, j)])[0]
+        centre: NDArray[np.float64] = self.cell_centres([(i, j)])[0]
+        return centre
 
     def cells_of(self, xy: ArrayLike) -> NDArray[np.int64]:
         """The (i, j) cell containing each D4RL-frame point: shape [N, 2] (may lie outside the map)."""
         p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         # Cell (0, 0) spans origin ± cell_size/2 on both axes.
-        k = np.floor((p - np.asarray(self.origin)) / self.cell_size + 0.5).astype(np.int64)
+        k: NDArray[np.int64] = np.floor((p - np.asarray(self.origin)) / self.cell_size + 0.5).astype(np.int64)
         return k if self.transposed else k[:, ::-1]
 
     def in_wall(self, xy: ArrayLike) -> NDArray[np.bool_]:
