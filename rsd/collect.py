@@ -11,7 +11,8 @@ Every collect resets all envs (each from its own seeded stream), gives path ``b`
 
 Backends (all give identical trajectories; ``tests/test_env_fastpath.py`` checks it):
 
-* ``"batch"`` (default): the envs' states are copied into a :class:`mujoco.batch.Batch` and stepped with
+* ``"auto"`` (default): ``"batch"`` where MuJoCo has ``mujoco.batch`` (MuJoCo ≥ 4), else ``"loop"``.
+* ``"batch"``: the envs' states are copied into a :class:`mujoco.batch.Batch` and stepped with
   ``mj_step`` in C, ``threads`` at a time with the GIL released, then copied back into the envs.
 * ``"loop"``: ``mj_step`` on each env's own ``MjData`` from Python (for MuJoCo builds without ``batch``).
 * ``"gym"``: ``env.step`` through the full Gymnasium wrapper stack (the reference; slow).
@@ -33,8 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from rsd.envs import DEFAULT_MAX_EPISODE_STEPS, D4RLFrameEnv, make_env
 
-Backend = Literal["batch", "loop", "gym"]
-BACKENDS: tuple[str, ...] = ("batch", "loop", "gym")
+Backend = Literal["auto", "batch", "loop", "gym"]
+BACKENDS: tuple[str, ...] = ("auto", "batch", "loop", "gym")
 
 
 class Policy(Protocol):
@@ -206,6 +207,14 @@ class _GymStepper:
         pass
 
 
+def _has_mujoco_batch() -> bool:
+    try:
+        from mujoco import batch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def default_threads(env_name: str) -> int:
     """MuJoCo threads for the ``batch`` backend: 1 for the point maze (a step is ~µs, threads cost more),
     up to 2 for the ants (see ``benches/python/bench_collect.py`` and docs/envs.md)."""
@@ -234,10 +243,19 @@ def _seeds(seed: int, n: int) -> list[int]:
 
 
 class Collector:
-    """Steps B envs of one kind in lockstep with a batched policy; see the module docstring."""
+    """Steps B envs of one kind in lockstep with a batched policy; see the module docstring.
+
+    Args:
+        envs: B envs from :func:`rsd.envs.make_env`, all the same env (one MuJoCo model).
+        max_episode_steps: T, the length of every path; by default the envs' time limit.
+        backend: ``"auto"``, ``"batch"``, ``"loop"`` or ``"gym"`` (module docstring); all give the same paths.
+        threads: MuJoCo threads of the ``batch`` backend; by default :func:`default_threads`.
+        device: where the policy's inputs are put.
+        policy_threads: torch intra-op threads while collecting (restored after), None to leave them.
+    """
 
     def __init__(self, envs: Sequence[gymnasium.Env[Any, Any]], *, max_episode_steps: int | None = None,
-                 backend: Backend = "batch", threads: int | None = None,
+                 backend: Backend = "auto", threads: int | None = None,
                  device: torch.device | str = "cpu", policy_threads: int | None = 1) -> None:
         if len(envs) == 0:
             raise ValueError("envs must not be empty")
@@ -267,7 +285,7 @@ class Collector:
 
     @classmethod
     def make(cls, env_name: str, num_envs: int, *, seed: int = 0,
-             max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS, backend: Backend = "batch",
+             max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS, backend: Backend = "auto",
              threads: int | None = None, device: torch.device | str = "cpu",
              policy_threads: int | None = 1) -> Collector:
         """``num_envs`` envs ``env_name``, seeded with independent streams spawned from ``seed``."""
@@ -288,6 +306,8 @@ class Collector:
         return max_episode_steps
 
     def _make_stepper(self) -> _Stepper:
+        if self.backend == "auto":
+            self.backend = "batch" if _has_mujoco_batch() else "loop"
         if self.backend == "gym":
             return _GymStepper(self.envs)
         if self.backend == "batch":

@@ -169,3 +169,8 @@ def test_bad_collector_arguments():
         Collector([make_env("pointmaze-large"), make_env("antmaze-large")])
     with pytest.raises(ValueError, match="empty"):
         Collector([])
+
+
+def test_auto_backend_uses_mujoco_batch_when_available():
+    pytest.importorskip("mujoco.batch")
+    assert small().backend == "batch"

@@ -70,3 +70,17 @@ def test_open_floor_ant_is_gymnasiums_model(gym_ant):
     np.testing.assert_array_equal(model.actuator_ctrlrange, gym_ant.actuator_ctrlrange)
     np.testing.assert_array_equal(model.geom_solref, gym_ant.geom_solref)
     np.testing.assert_array_equal(model.geom_solimp, gym_ant.geom_solimp)
+
+
+def test_point_model_is_d4rl_maze2d():
+    """Gymnasium-Robotics' point model already is D4RL's (SPEC §1.3): we use it unedited."""
+    env = make_env("pointmaze-large").unwrapped
+    model = env.model
+    assert model.opt.timestep == 0.01 and env.frame_skip == 1
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_array_equal(model.actuator_gear[:, 0], 100.0)
+    np.testing.assert_array_equal(model.actuator_ctrlrange, [[-1.0, 1.0], [-1.0, 1.0]])
+    np.testing.assert_array_equal(model.dof_damping, [1.0, 1.0])
+    ball = [k for k in range(model.ngeom) if model.geom_bodyid[k] > 0]
+    np.testing.assert_allclose(model.geom_size[ball, 0], 0.1)
+    assert env.qvel_limit == 5.0
