@@ -12,6 +12,9 @@ For every env it times, in the same run and interleaved (so machine noise hits a
 * ``sync``: ``gymnasium.vector.SyncVectorEnv`` over the same envs, stepped with the same policy —
   the baseline every ratio is against.
 
+CPU time is this process's (all its threads; the split worker's is not counted): with free cores, wall
+time ≈ CPU time / threads; when the wall time is well above that, other work held the cores.
+
 Targets (issue 3): ≤ 0.4 s per collection on pointmaze-large, ≤ 1.8 s on antmaze-large. Medians of
 ``--repeats`` runs are printed; the machine is shared, so compare ratios within one run.
 """
@@ -114,7 +117,8 @@ def sync_vector_collect(vec: gymnasium.vector.SyncVectorEnv, policy: TanhGaussia
             obs, *_ = vec.step(actions)
 
 
-def bench_env(env_name: str, repeats: int, thread_counts: list[int], with_split: bool) -> dict[str, float]:
+def bench_env(env_name: str, repeats: int, thread_counts: list[int],
+              with_split: bool) -> dict[str, tuple[float, float]]:
     seeds = seeds_for(NUM_ENVS)
     collectors: dict[str, Collector] = {}
     for n in thread_counts:
@@ -133,18 +137,20 @@ def bench_env(env_name: str, repeats: int, thread_counts: list[int], with_split:
 
     runs: dict[str, Callable[[], Any]] = {k: partial(c.collect, policy, skills) for k, c in collectors.items()}
     runs["sync"] = partial(sync_vector_collect, vec, policy, skills)
-    times: dict[str, list[float]] = {k: [] for k in runs}
+    wall: dict[str, list[float]] = {k: [] for k in runs}
+    cpu: dict[str, list[float]] = {k: [] for k in runs}
     for k, run in runs.items():  # warm-up (first resets, lazy init)
         run()
     for _ in range(repeats):
         for k, run in runs.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             run()
-            times[k].append(time.perf_counter() - start)
+            wall[k].append(time.perf_counter() - start)
+            cpu[k].append(time.process_time() - start_cpu)
     for c in collectors.values():
         c.close()
     vec.close()
-    return {k: statistics.median(v) for k, v in times.items()}
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in runs}
 
 
 def main() -> None:
@@ -162,11 +168,11 @@ def main() -> None:
           f"median of {args.repeats}")
     for env_name in args.env or ["pointmaze-large", "antmaze-large"]:
         medians = bench_env(env_name, args.repeats, args.threads, not args.no_split)
-        sync = medians["sync"]
+        sync = medians["sync"][0]
         target = targets.get(env_name)
         print(f"{env_name}" + (f" (target ≤ {target} s)" if target else ""))
-        for k, v in medians.items():
-            print(f"  {k:>8}: {v:6.3f} s   {sync / v:5.2f}× SyncVectorEnv")
+        for k, (w, c) in medians.items():
+            print(f"  {k:>8}: {w:6.3f} s wall  {c:6.3f} s CPU (this process)   {sync / w:5.2f}× SyncVectorEnv")
 
 
 if __name__ == "__main__":
