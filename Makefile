@@ -1,0 +1,61 @@
+# The README's commands. Every target sets itself up from nothing on a fresh machine
+# (Python >= 3.10 and a Rust toolchain are the only prerequisites).
+#
+#   make run     set up, then run the main job
+#   make test    set up, then run the whole test suite (cargo test + pytest + stub check)
+#   make bench   set up, then run the criterion benches and the Python benchmark scripts
+#   make lint    cargo fmt --check + clippy -D warnings (with and without the Python layer)
+
+VENV ?= .venv
+PYTHON ?= python3
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+DEPS_STAMP := $(VENV)/.rsd-deps-stamp
+
+.PHONY: setup build run test test-rust test-python stubtest lint bench bench-rust bench-python clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+
+# Dependencies are (re)installed only when pyproject.toml changes.
+$(DEPS_STAMP): pyproject.toml | $(PY)
+	$(PIP) install --quiet maturin
+	$(PIP) install --quiet -e '.[test,bench]'
+	touch $(DEPS_STAMP)
+
+setup: $(DEPS_STAMP) build
+
+# Rebuild the extension rsd._core in release mode into the venv (incremental, fast when unchanged).
+build: $(DEPS_STAMP)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet
+
+run: setup
+	$(VENV)/bin/rsd smoke
+
+test-rust:
+	cargo test --quiet
+
+test-python: setup
+	$(PY) tests/run_pytest.py
+
+stubtest: setup
+	$(PY) -m mypy.stubtest rsd._core --allowlist .mypy-stubtest-allowlist
+
+test: test-rust test-python stubtest
+
+lint:
+	cargo fmt --check
+	cargo clippy --quiet --all-targets -- -D warnings
+	cargo clippy --quiet --all-targets --features python -- -D warnings
+
+bench-rust:
+	cargo bench
+
+bench-python: setup
+	$(PY) benches/python/bench_core.py
+
+bench: bench-rust bench-python
+
+clean:
+	rm -rf target $(VENV)

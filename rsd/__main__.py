@@ -1,0 +1,3 @@
+from rsd.cli import main
+
+raise SystemExit(main())
