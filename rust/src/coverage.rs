@@ -34,6 +34,14 @@ type CellSet = HashSet<u64, BuildHasherDefault<CellHasher>>;
 /// Cell coordinates must fit in an i32 so that a cell packs into one u64 key without collisions.
 const MAX_CELL: f64 = i32::MAX as f64;
 
+/// `floor(v)` for |v| <= i32::MAX. Baseline x86-64 has no SSE4.1 `roundsd`, so `f64::floor`
+/// is a libm call per coordinate; truncate-and-correct is branch-free and several times faster.
+#[inline]
+fn floor_i32(v: f64) -> i32 {
+    let t = v as i64;
+    (t - ((t as f64) > v) as i64) as i32
+}
+
 #[inline]
 fn pack(cx: i32, cy: i32) -> u64 {
     ((cx as u32 as u64) << 32) | (cy as u32 as u64)
@@ -42,6 +50,43 @@ fn pack(cx: i32, cy: i32) -> u64 {
 #[inline]
 fn unpack(key: u64) -> (i32, i32) {
     ((key >> 32) as u32 as i32, key as u32 as i32)
+}
+
+/// Bounding box of a batch of cells, used as a dense bitmap when it is small enough.
+struct BatchBox {
+    min_x: i64,
+    min_y: i64,
+    width: usize,
+    area: usize,
+}
+
+impl BatchBox {
+    /// The box, or `None` when its bitmap would be much larger than the batch itself.
+    fn around(cells: &[(i32, i32)]) -> Option<BatchBox> {
+        let first = cells.first()?;
+        let (mut lx, mut hx, mut ly, mut hy) = (first.0, first.0, first.1, first.1);
+        for &(x, y) in cells {
+            lx = lx.min(x);
+            hx = hx.max(x);
+            ly = ly.min(y);
+            hy = hy.max(y);
+        }
+        let width = (hx as i64 - lx as i64 + 1) as u64;
+        let height = (hy as i64 - ly as i64 + 1) as u64;
+        let area = width.checked_mul(height)?;
+        let limit = (64 * cells.len() as u64).max(1 << 16);
+        (area <= limit).then(|| BatchBox {
+            min_x: lx as i64,
+            min_y: ly as i64,
+            width: width as usize,
+            area: area as usize,
+        })
+    }
+
+    #[inline]
+    fn bit(&self, cx: i32, cy: i32) -> usize {
+        (cy as i64 - self.min_y) as usize * self.width + (cx as i64 - self.min_x) as usize
+    }
 }
 
 #[derive(Clone)]
@@ -65,17 +110,16 @@ impl CoverageGrid {
         self.bin_size
     }
 
-    fn cell_of(&self, x: f64, y: f64) -> CoreResult<u64> {
-        let cx = (x / self.bin_size).floor();
-        let cy = (y / self.bin_size).floor();
-        if !(cx.abs() <= MAX_CELL && cy.abs() <= MAX_CELL) {
+    fn cell_of(&self, x: f64, y: f64) -> CoreResult<(i32, i32)> {
+        let (qx, qy) = (x / self.bin_size, y / self.bin_size);
+        if !(qx.abs() <= MAX_CELL && qy.abs() <= MAX_CELL) {
             return core_err!(
                 "xy: point ({x}, {y}) is not finite or lies too far out for bin_size {} \
                  (cell indices must fit in 32 bits)",
                 self.bin_size
             );
         }
-        Ok(pack(cx as i32, cy as i32))
+        Ok((floor_i32(qx), floor_i32(qy)))
     }
 
     /// Mark the cells of the points `xy` (row-major `[N, 2]`); returns how many cells were new.
@@ -84,13 +128,29 @@ impl CoverageGrid {
         if xy.len() % 2 != 0 {
             return core_err!("xy: expected pairs of coordinates, got {} values", xy.len());
         }
-        let keys = xy
+        let cells = xy
             .chunks_exact(2)
             .map(|p| self.cell_of(p[0], p[1]))
-            .collect::<CoreResult<Vec<u64>>>()?;
+            .collect::<CoreResult<Vec<(i32, i32)>>>()?;
         let before = self.cells.len();
-        self.cells.reserve(keys.len().min(1 << 20));
-        self.cells.extend(keys);
+        match BatchBox::around(&cells) {
+            // Trajectories revisit the same few cells thousands of times: dedupe the batch in a
+            // bitmap of its bounding box first, so only distinct cells reach the hash set.
+            Some(bbox) => {
+                let mut seen = vec![0u64; bbox.area.div_ceil(64)];
+                for &(cx, cy) in &cells {
+                    let bit = bbox.bit(cx, cy);
+                    let (word, mask) = (bit / 64, 1u64 << (bit % 64));
+                    if seen[word] & mask == 0 {
+                        seen[word] |= mask;
+                        self.cells.insert(pack(cx, cy));
+                    }
+                }
+            }
+            None => self
+                .cells
+                .extend(cells.iter().map(|&(cx, cy)| pack(cx, cy))),
+        }
         Ok(self.cells.len() - before)
     }
 
@@ -167,6 +227,28 @@ mod tests {
             assert_eq!(g.count(), reference_count(&xy, bin));
             assert_eq!(new, g.count());
             assert_eq!(g.add(&xy).unwrap(), 0);
+        }
+    }
+
+    #[test]
+    fn fast_floor_matches_floor() {
+        let mut rng = Rng::seed_from_u64(9);
+        for _ in 0..100_000 {
+            let v = (rng.uniform() - 0.5) * 1e4;
+            assert_eq!(floor_i32(v) as f64, v.floor(), "{v}");
+        }
+        for v in [
+            -1.0,
+            -0.0,
+            0.0,
+            1.0,
+            -2.5,
+            2.5,
+            -1e-300,
+            2147483647.0,
+            -2147483647.0,
+        ] {
+            assert_eq!(floor_i32(v) as f64, v.floor(), "{v}");
         }
     }
 
