@@ -1,4 +1,384 @@
-use pyo3::prelude::*;
+//! `rsd._core.Population`: the PyO3 face of [`crate::population::Population`].
+//!
+//! Checkpoints go through `to_dict` / `from_dict`: a plain, JSON-serialisable dict tagged with
+//! `"format": "rsd.Population"` and `"version": 1`, validated key by key on the way back in.
 
+use numpy::PyArray1;
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+use super::convert::{float_matrix, float_vector, to_numpy_2d, Matrix};
+use crate::population::{Population as Core, PopulationParts};
+
+const FORMAT: &str = "rsd.Population";
+const VERSION: i64 = 1;
+const DICT_KEYS: [&str; 11] = [
+    "format",
+    "version",
+    "dim",
+    "max_size",
+    "dedup_threshold",
+    "min_weight_factor",
+    "means",
+    "stds",
+    "weights",
+    "ids",
+    "next_id",
+];
+
+/// The skill-generator population P_z: diagonal-Gaussian components with stable integer ids and
+/// mixture weights (uniform after every add/remove, as the authors' `p_win`).
 #[pyclass(module = "rsd._core")]
-pub struct Population {}
+pub struct Population {
+    inner: Core,
+}
+
+fn count_arg(value: i64, name: &str) -> PyResult<usize> {
+    usize::try_from(value)
+        .map_err(|_| PyValueError::new_err(format!("{name}: must be >= 0, got {value}")))
+}
+
+fn seed_arg(value: i64) -> PyResult<u64> {
+    u64::try_from(value).map_err(|_| {
+        PyValueError::new_err(format!("seed: must be a non-negative integer, got {value}"))
+    })
+}
+
+fn clamp_arg(clamp: Option<Vec<f64>>) -> PyResult<Option<(f64, f64)>> {
+    match clamp.as_deref() {
+        None => Ok(None),
+        Some(&[lo, hi]) => Ok(Some((lo, hi))),
+        Some(other) => Err(PyValueError::new_err(format!(
+            "clamp: expected None or a (low, high) pair, got {} values",
+            other.len()
+        ))),
+    }
+}
+
+/// `d[key]`, or a `ValueError` naming the missing key.
+fn dict_item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(key)?
+        .ok_or_else(|| PyValueError::new_err(format!("from_dict: missing key '{key}'")))
+}
+
+/// `d[key]` converted to `T`, or a `ValueError` naming the key and what was expected.
+fn dict_value<'py, T>(d: &Bound<'py, PyDict>, key: &str, expected: &str) -> PyResult<T>
+where
+    T: for<'a> FromPyObject<'a, 'py>,
+{
+    let item = dict_item(d, key)?;
+    item.extract::<T>().map_err(|_| {
+        let shown = item
+            .repr()
+            .map(|r| r.to_string())
+            .unwrap_or_else(|_| "?".into());
+        let shown: String = shown.chars().take(80).collect();
+        PyValueError::new_err(format!("{key}: expected {expected}, got {shown}"))
+    })
+}
+
+/// A `[K, dim]` list of rows flattened row-major, checking the row count and every row length.
+fn dict_rows(d: &Bound<'_, PyDict>, key: &str, k: usize, dim: usize) -> PyResult<Vec<f64>> {
+    let rows: Vec<Vec<f64>> = dict_value(d, key, "a list of rows of floats")?;
+    if rows.len() != k {
+        return Err(PyValueError::new_err(format!(
+            "{key}: expected {k} rows (one per id), got {}",
+            rows.len()
+        )));
+    }
+    if let Some((i, row)) = rows.iter().enumerate().find(|(_, r)| r.len() != dim) {
+        return Err(PyValueError::new_err(format!(
+            "{key}: row {i} has {} values, expected dim={dim}",
+            row.len()
+        )));
+    }
+    Ok(rows.concat())
+}
+
+fn rows_to_lists(flat: &[f64], dim: usize) -> Vec<Vec<f64>> {
+    flat.chunks_exact(dim).map(<[f64]>::to_vec).collect()
+}
+
+impl Population {
+    fn z_matrix(&self, z: &Bound<'_, PyAny>) -> PyResult<Matrix<f64>> {
+        let expected = format!("[N, {}]", self.inner.dim());
+        float_matrix::<f64>(z, "z", Some(self.inner.dim()), &expected)
+    }
+
+    fn scores_vector(&self, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+        float_vector(obj, name, Some(self.inner.len()))
+    }
+}
+
+#[pymethods]
+impl Population {
+    #[new]
+    #[pyo3(signature = (dim, max_size, dedup_threshold = 0.1, min_weight_factor = 0.1))]
+    fn new(
+        dim: i64,
+        max_size: i64,
+        dedup_threshold: f64,
+        min_weight_factor: f64,
+    ) -> PyResult<Self> {
+        let dim = count_arg(dim, "dim")?;
+        let max_size = count_arg(max_size, "max_size")?;
+        Ok(Population {
+            inner: Core::new(dim, max_size, dedup_threshold, min_weight_factor)?,
+        })
+    }
+
+    /// Add a component with mean `mean` and std `std` (length `dim` each). Returns its new id, or
+    /// `None` when a member's mean lies closer than `dedup_threshold` (the candidate is discarded).
+    /// Raises `ValueError` when the population is full. Weights become uniform.
+    fn add(&mut self, mean: &Bound<'_, PyAny>, std: &Bound<'_, PyAny>) -> PyResult<Option<u64>> {
+        let dim = self.inner.dim();
+        let mean = float_vector(mean, "mean", Some(dim))?;
+        let std = float_vector(std, "std", Some(dim))?;
+        Ok(self.inner.add(&mean, &std)?)
+    }
+
+    /// Remove the member with this id. Weights become uniform.
+    fn remove(&mut self, id: i64) -> PyResult<()> {
+        let id = u64::try_from(id).map_err(|_| {
+            PyValueError::new_err(format!("id: no member with id {id} (ids are >= 0)"))
+        })?;
+        Ok(self.inner.remove(id)?)
+    }
+
+    /// Remove and return the id of the member with the lowest score (`scores` aligned with `ids()`;
+    /// ties go to the earliest member). Weights become uniform.
+    fn remove_lowest(&mut self, scores: &Bound<'_, PyAny>) -> PyResult<u64> {
+        let scores = self.scores_vector(scores, "scores")?;
+        Ok(self.inner.remove_lowest(&scores)?)
+    }
+
+    /// Weights `p = softmax(scores)`, floored at `min_weight_factor / max_size`, renormalised.
+    fn set_weights_from_scores(&mut self, scores: &Bound<'_, PyAny>) -> PyResult<()> {
+        let scores = self.scores_vector(scores, "scores")?;
+        Ok(self.inner.set_weights_from_scores(&scores)?)
+    }
+
+    /// Set the mixture weights directly (non-negative, not all zero); they are renormalised.
+    fn set_weights(&mut self, weights: &Bound<'_, PyAny>) -> PyResult<()> {
+        let weights = self.scores_vector(weights, "weights")?;
+        Ok(self.inner.set_weights(&weights)?)
+    }
+
+    /// Component means, float64 `[K, dim]`.
+    fn means<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_numpy_2d(
+            py,
+            self.inner.means().to_vec(),
+            self.inner.len(),
+            self.inner.dim(),
+        )
+    }
+
+    /// Component standard deviations, float64 `[K, dim]`.
+    fn stds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_numpy_2d(
+            py,
+            self.inner.stds().to_vec(),
+            self.inner.len(),
+            self.inner.dim(),
+        )
+    }
+
+    /// Mixture weights, float64 `[K]`, summing to 1.
+    fn weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.weights().to_vec())
+    }
+
+    /// Member ids in row order, int64 `[K]`.
+    fn ids<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_vec(py, self.inner.ids().iter().map(|&i| i as i64).collect())
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    #[getter]
+    fn max_size(&self) -> usize {
+        self.inner.max_size()
+    }
+
+    #[getter]
+    fn dedup_threshold(&self) -> f64 {
+        self.inner.dedup_threshold()
+    }
+
+    #[getter]
+    fn min_weight_factor(&self) -> f64 {
+        self.inner.min_weight_factor()
+    }
+
+    /// The id the next successful `add` will return (ids are never reused).
+    #[getter]
+    fn next_id(&self) -> u64 {
+        self.inner.next_id()
+    }
+
+    /// Log-density of the weighted mixture at `z` (float32/float64 `[N, dim]`), float64 `[N]`.
+    fn log_prob<'py>(
+        &self,
+        py: Python<'py>,
+        z: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let z = self.z_matrix(z)?;
+        let out = py.detach(|| self.inner.log_prob(&z.data))?;
+        Ok(PyArray1::from_vec(py, out))
+    }
+
+    /// Unweighted component log-densities `log N_j(z_i)`, float64 `[N, K]`.
+    fn component_log_prob<'py>(
+        &self,
+        py: Python<'py>,
+        z: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let z = self.z_matrix(z)?;
+        let out = py.detach(|| self.inner.component_log_prob(&z.data))?;
+        to_numpy_2d(py, out, z.rows, self.inner.len())
+    }
+
+    /// `n` points from the mixture, float64 `[n, dim]`, every coordinate clipped to `clamp`
+    /// (default `(-1.0, 1.0)`, as the authors; `None` disables). Same seed → same points.
+    #[pyo3(signature = (n, seed, clamp = Some(vec![-1.0, 1.0])), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        n: i64,
+        seed: i64,
+        clamp: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        Ok(self.sample_with_components(py, n, seed, clamp)?.0)
+    }
+
+    /// Like `sample` (the same points for the same arguments), plus the row index in `ids()` of the
+    /// component each point came from, int64 `[n]`.
+    #[pyo3(signature = (n, seed, clamp = Some(vec![-1.0, 1.0])), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
+    fn sample_with_components<'py>(
+        &self,
+        py: Python<'py>,
+        n: i64,
+        seed: i64,
+        clamp: Option<Vec<f64>>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<i64>>)> {
+        let n = count_arg(n, "n")?;
+        let seed = seed_arg(seed)?;
+        let clamp = clamp_arg(clamp)?;
+        let (points, comps) = py.detach(|| self.inner.sample_with_components(n, seed, clamp))?;
+        let comps = comps.into_iter().map(|c| c as i64).collect();
+        Ok((
+            to_numpy_2d(py, points, n, self.inner.dim())?,
+            PyArray1::from_vec(py, comps),
+        ))
+    }
+
+    /// Monte-Carlo entropy `-mean log p(z)` over `n_samples` unclamped mixture samples.
+    fn entropy(&self, py: Python<'_>, n_samples: i64, seed: i64) -> PyResult<f64> {
+        let n = count_arg(n_samples, "n_samples")?;
+        let seed = seed_arg(seed)?;
+        Ok(py.detach(|| self.inner.entropy(n, seed))?)
+    }
+
+    /// A JSON-serialisable snapshot (plain lists, floats and ints) for checkpoints.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = &self.inner;
+        let d = PyDict::new(py);
+        d.set_item("format", FORMAT)?;
+        d.set_item("version", VERSION)?;
+        d.set_item("dim", p.dim())?;
+        d.set_item("max_size", p.max_size())?;
+        d.set_item("dedup_threshold", p.dedup_threshold())?;
+        d.set_item("min_weight_factor", p.min_weight_factor())?;
+        d.set_item("means", rows_to_lists(p.means(), p.dim()))?;
+        d.set_item("stds", rows_to_lists(p.stds(), p.dim()))?;
+        d.set_item("weights", p.weights().to_vec())?;
+        d.set_item("ids", p.ids().to_vec())?;
+        d.set_item("next_id", p.next_id())?;
+        Ok(d)
+    }
+
+    /// Rebuild a population from `to_dict()` output; `ValueError` naming the bad key otherwise.
+    #[staticmethod]
+    fn from_dict(d: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let d = d.cast::<PyDict>().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "d: expected a dict from Population.to_dict(), got {}",
+                d.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
+            ))
+        })?;
+        for key in d.keys() {
+            let known = key
+                .extract::<String>()
+                .is_ok_and(|k| DICT_KEYS.contains(&k.as_str()));
+            if !known {
+                return Err(PyValueError::new_err(format!(
+                    "from_dict: unknown key {} (expected the keys of Population.to_dict())",
+                    key.repr()?
+                )));
+            }
+        }
+        let format: String = dict_value(d, "format", &format!("'{FORMAT}'"))?;
+        if format != FORMAT {
+            return Err(PyValueError::new_err(format!(
+                "format: expected '{FORMAT}', got '{format}'"
+            )));
+        }
+        let version: i64 = dict_value(d, "version", "an int")?;
+        if version != VERSION {
+            return Err(PyValueError::new_err(format!(
+                "version: this build reads version {VERSION}, got {version}"
+            )));
+        }
+        let dim: usize = dict_value(d, "dim", "a positive int")?;
+        let ids: Vec<u64> = dict_value(d, "ids", "a list of non-negative ints")?;
+        let k = ids.len();
+        let parts = PopulationParts {
+            dim,
+            max_size: dict_value(d, "max_size", "a positive int")?,
+            dedup_threshold: dict_value(d, "dedup_threshold", "a float")?,
+            min_weight_factor: dict_value(d, "min_weight_factor", "a float")?,
+            means: dict_rows(d, "means", k, dim)?,
+            stds: dict_rows(d, "stds", k, dim)?,
+            weights: dict_value(d, "weights", "a list of floats")?,
+            ids,
+            next_id: dict_value(d, "next_id", "a non-negative int")?,
+        };
+        Ok(Population {
+            inner: Core::from_parts(parts)?,
+        })
+    }
+
+    /// Pickle / copy support through `to_dict` and `from_dict`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let from_dict = py.get_type::<Population>().getattr("from_dict")?;
+        let state = slf.borrow().to_dict(py)?;
+        PyTuple::new(
+            py,
+            [from_dict.into_any(), PyTuple::new(py, [state])?.into_any()],
+        )
+    }
+
+    fn __repr__(&self) -> String {
+        let p = &self.inner;
+        format!(
+            "Population(dim={}, max_size={}, len={}, ids={:?})",
+            p.dim(),
+            p.max_size(),
+            p.len(),
+            p.ids()
+        )
+    }
+}
