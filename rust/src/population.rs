@@ -570,8 +570,16 @@ impl Population {
         // Rounding can leave `u` at `total`; then take the last member that has any weight.
         let last_positive = self.weights.iter().rposition(|&w| w > 0.0).unwrap_or(0);
         let mut rng = Rng::seed_from_u64(seed);
-        let mut points = Vec::with_capacity(n * d);
-        let mut components = Vec::with_capacity(n);
+        let mut points: Vec<f64> = Vec::new();
+        let mut components: Vec<usize> = Vec::new();
+        // A huge `n` from user input must become an error, not a capacity-overflow panic or an abort.
+        let reserved = n
+            .checked_mul(d)
+            .is_some_and(|len| points.try_reserve_exact(len).is_ok())
+            && components.try_reserve_exact(n).is_ok();
+        if !reserved {
+            return core_err!("n: cannot allocate {n} samples of dimension {d}");
+        }
         for _ in 0..n {
             let u = rng.uniform() * total;
             let j = cdf.partition_point(|&c| c <= u).min(last_positive);
@@ -860,6 +868,11 @@ mod tests {
             .0
             .contains("clamp"));
         assert_eq!(p.log_prob(&[]).unwrap(), Vec::<f64>::new());
+        assert!(p
+            .sample(usize::MAX / 2, 0, None)
+            .unwrap_err()
+            .0
+            .contains("n:"));
     }
 
     #[test]
@@ -872,10 +885,7 @@ mod tests {
         let (z, comps) = p.sample_with_components(n, 42, Some((-1.0, 1.0))).unwrap();
         assert_eq!(z.len(), 2 * n);
         assert!(z.iter().all(|x| (-1.0..=1.0).contains(x)));
-        assert!(
-            z.iter().any(|&x| x == 1.0),
-            "the wide component must hit the clamp"
-        );
+        assert!(z.contains(&1.0), "the wide component must hit the clamp");
         let frac1 = comps.iter().filter(|&&c| c == 1).count() as f64 / n as f64;
         assert!((frac1 - 0.75).abs() < 0.01, "{frac1}");
         // Within-component moments of the unclamped narrow component.

@@ -6,7 +6,7 @@
 use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyInt, PyString, PyTuple};
 
 use super::convert::{float_matrix, float_vector, to_numpy_2d, Matrix};
 use crate::population::{Population as Core, PopulationParts};
@@ -34,25 +34,65 @@ pub struct Population {
     inner: Core,
 }
 
-fn count_arg(value: i64, name: &str) -> PyResult<usize> {
-    usize::try_from(value)
-        .map_err(|_| PyValueError::new_err(format!("{name}: must be >= 0, got {value}")))
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "object".into())
 }
 
-fn seed_arg(value: i64) -> PyResult<u64> {
-    u64::try_from(value).map_err(|_| {
-        PyValueError::new_err(format!("seed: must be a non-negative integer, got {value}"))
+/// A non-negative Python int that fits `u64`, with a message naming `name` otherwise (instead of
+/// PyO3's bare `OverflowError`).
+fn non_negative_int(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
+    if !obj.is_instance_of::<PyInt>() || obj.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected an int, got {}",
+            type_name(obj)
+        )));
+    }
+    obj.extract::<u64>().map_err(|_| {
+        PyValueError::new_err(format!(
+            "{name}: must be an integer in [0, 2**64), got {}",
+            obj.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
     })
 }
 
-fn clamp_arg(clamp: Option<Vec<f64>>) -> PyResult<Option<(f64, f64)>> {
-    match clamp.as_deref() {
-        None => Ok(None),
-        Some(&[lo, hi]) => Ok(Some((lo, hi))),
-        Some(other) => Err(PyValueError::new_err(format!(
-            "clamp: expected None or a (low, high) pair, got {} values",
-            other.len()
-        ))),
+fn count_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
+    let value = non_negative_int(obj, name)?;
+    usize::try_from(value)
+        .map_err(|_| PyValueError::new_err(format!("{name}: too large, got {value}")))
+}
+
+/// The `clamp` argument: `None` (no clamping) or a `(low, high)` pair of floats.
+struct ClampArg(Option<(f64, f64)>);
+
+/// The authors clip every skill coordinate to [-1, 1] (RSD.py:451-454).
+const UNIT_CLAMP: ClampArg = ClampArg(Some((-1.0, 1.0)));
+
+impl<'a, 'py> FromPyObject<'a, 'py> for ClampArg {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        if obj.is_none() {
+            return Ok(ClampArg(None));
+        }
+        let pair: Option<Vec<f64>> = if obj.is_instance_of::<PyString>() {
+            None
+        } else {
+            obj.extract().ok()
+        };
+        match pair.as_deref() {
+            Some(&[lo, hi]) => Ok(ClampArg(Some((lo, hi)))),
+            Some(other) => Err(PyValueError::new_err(format!(
+                "clamp: expected None or a (low, high) pair, got {} values",
+                other.len()
+            ))),
+            None => Err(PyTypeError::new_err(format!(
+                "clamp: expected None or a (low, high) pair of floats, got {}",
+                type_name(&obj)
+            ))),
+        }
     }
 }
 
@@ -106,6 +146,23 @@ impl Population {
         float_matrix::<f64>(z, "z", Some(self.inner.dim()), &expected)
     }
 
+    fn draw<'py>(
+        &self,
+        py: Python<'py>,
+        n: &Bound<'py, PyAny>,
+        seed: &Bound<'py, PyAny>,
+        clamp: ClampArg,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<i64>>)> {
+        let n = count_arg(n, "n")?;
+        let seed = non_negative_int(seed, "seed")?;
+        let (points, comps) = py.detach(|| self.inner.sample_with_components(n, seed, clamp.0))?;
+        let comps = comps.into_iter().map(|c| c as i64).collect();
+        Ok((
+            to_numpy_2d(py, points, n, self.inner.dim())?,
+            PyArray1::from_vec(py, comps),
+        ))
+    }
+
     fn scores_vector(&self, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
         float_vector(obj, name, Some(self.inner.len()))
     }
@@ -116,8 +173,8 @@ impl Population {
     #[new]
     #[pyo3(signature = (dim, max_size, dedup_threshold = 0.1, min_weight_factor = 0.1))]
     fn new(
-        dim: i64,
-        max_size: i64,
+        dim: &Bound<'_, PyAny>,
+        max_size: &Bound<'_, PyAny>,
         dedup_threshold: f64,
         min_weight_factor: f64,
     ) -> PyResult<Self> {
@@ -249,42 +306,39 @@ impl Population {
 
     /// `n` points from the mixture, float64 `[n, dim]`, every coordinate clipped to `clamp`
     /// (default `(-1.0, 1.0)`, as the authors; `None` disables). Same seed → same points.
-    #[pyo3(signature = (n, seed, clamp = Some(vec![-1.0, 1.0])), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
+    #[pyo3(signature = (n, seed, clamp = UNIT_CLAMP), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
     fn sample<'py>(
         &self,
         py: Python<'py>,
-        n: i64,
-        seed: i64,
-        clamp: Option<Vec<f64>>,
+        n: &Bound<'py, PyAny>,
+        seed: &Bound<'py, PyAny>,
+        clamp: ClampArg,
     ) -> PyResult<Bound<'py, PyAny>> {
-        Ok(self.sample_with_components(py, n, seed, clamp)?.0)
+        Ok(self.draw(py, n, seed, clamp)?.0)
     }
 
     /// Like `sample` (the same points for the same arguments), plus the row index in `ids()` of the
     /// component each point came from, int64 `[n]`.
-    #[pyo3(signature = (n, seed, clamp = Some(vec![-1.0, 1.0])), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
+    #[pyo3(signature = (n, seed, clamp = UNIT_CLAMP), text_signature = "(self, /, n, seed, clamp=(-1.0, 1.0))")]
     fn sample_with_components<'py>(
         &self,
         py: Python<'py>,
-        n: i64,
-        seed: i64,
-        clamp: Option<Vec<f64>>,
+        n: &Bound<'py, PyAny>,
+        seed: &Bound<'py, PyAny>,
+        clamp: ClampArg,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<i64>>)> {
-        let n = count_arg(n, "n")?;
-        let seed = seed_arg(seed)?;
-        let clamp = clamp_arg(clamp)?;
-        let (points, comps) = py.detach(|| self.inner.sample_with_components(n, seed, clamp))?;
-        let comps = comps.into_iter().map(|c| c as i64).collect();
-        Ok((
-            to_numpy_2d(py, points, n, self.inner.dim())?,
-            PyArray1::from_vec(py, comps),
-        ))
+        self.draw(py, n, seed, clamp)
     }
 
     /// Monte-Carlo entropy `-mean log p(z)` over `n_samples` unclamped mixture samples.
-    fn entropy(&self, py: Python<'_>, n_samples: i64, seed: i64) -> PyResult<f64> {
+    fn entropy(
+        &self,
+        py: Python<'_>,
+        n_samples: &Bound<'_, PyAny>,
+        seed: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
         let n = count_arg(n_samples, "n_samples")?;
-        let seed = seed_arg(seed)?;
+        let seed = non_negative_int(seed, "seed")?;
         Ok(py.detach(|| self.inner.entropy(n, seed))?)
     }
 
