@@ -17,13 +17,10 @@ use crate::rng::Rng;
 
 const HALF_LN_TAU: f64 = 0.918_938_533_204_672_8; // 0.5 * ln(2π)
 
-/// Mixture terms this many nats below the largest are not exponentiated: each would add less than
-/// e⁻⁴⁰ ≈ 4e-18 to a sum that is at least 1, i.e. nothing at f64 precision for any realistic K.
-const SKIP_BELOW_MAX: f64 = 40.0;
-
-/// Below this many points `log_prob` runs serially: splitting a small batch over threads costs more than
-/// it saves (measured in `benches/population.rs`).
-const PARALLEL_MIN_POINTS: usize = 512;
+/// Below this many points `log_prob` runs on the calling thread. Measured on the shared 2-core
+/// machine (K = 20, d = 2, load ≈ 3.5; min / median over repeats, serial ÷ rayon): N = 1024 gave
+/// 1.30× / 0.97× (no gain in the typical case), N = 4096 gave 1.45× / 1.47×.
+const PARALLEL_MIN_POINTS: usize = 4096;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Population {
@@ -124,13 +121,7 @@ impl Kernel {
             // Every term underflowed (or has zero weight): the density is 0 in f64.
             return f64::NEG_INFINITY;
         }
-        // `exp` is the bulk of the cost; far terms cannot change the sum (see `SKIP_BELOW_MAX`).
-        let sum: f64 = terms
-            .iter()
-            .map(|t| t - max)
-            .filter(|&u| u > -SKIP_BELOW_MAX)
-            .map(f64::exp)
-            .sum();
+        let sum: f64 = terms.iter().map(|t| (t - max).exp()).sum();
         max + sum.ln()
     }
 }
