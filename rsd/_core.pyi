@@ -1,7 +1,8 @@
 """Type stubs for the compiled core `rsd._core` (checked against the module by `make stubtest`)."""
 
+from collections.abc import Sequence
 from os import PathLike
-from typing import final
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
@@ -79,4 +80,68 @@ class SeenBuffer: ...
 
 # ---- Population ----
 @final
-class Population: ...
+class Population:
+    """The skill-generator population P_z of RSD: diagonal-Gaussian components N(m_j, diag(s_j^2))
+    (m_j = tanh(mu_j) of a trained generator) with stable integer ids (monotonic, never reused) and
+    mixture weights. Weights become uniform after every add/remove (the authors' ``p_win``)."""
+
+    def __new__(
+        cls, dim: int, max_size: int, dedup_threshold: float = 0.1, min_weight_factor: float = 0.1
+    ) -> Population: ...
+    def add(self, mean: npt.ArrayLike, std: npt.ArrayLike) -> int | None:
+        """Add a component (``mean``, ``std``: 1-D, length ``dim``, std > 0). Returns its new id, or
+        None when some member's mean is closer than ``dedup_threshold`` (Euclidean, strict ``<``).
+        Raises ValueError when the population is full. Weights become uniform."""
+    def remove(self, id: int) -> None:
+        """Remove the member with this id (ValueError if unknown). Weights become uniform."""
+    def remove_lowest(self, scores: npt.ArrayLike) -> int:
+        """Remove and return the id of the member with the lowest score (``scores`` aligned with
+        ``ids()``; ties go to the earliest member). Weights become uniform."""
+    def set_weights_from_scores(self, scores: npt.ArrayLike) -> None:
+        """Weights p = softmax(scores), floored at ``min_weight_factor / max_size`` (the configured
+        max_size), renormalised."""
+    def set_weights(self, weights: npt.ArrayLike) -> None:
+        """Set the mixture weights directly (non-negative, not all zero); renormalised to sum 1."""
+    def means(self) -> npt.NDArray[np.float64]:
+        """Component means, float64 [K, dim]."""
+    def stds(self) -> npt.NDArray[np.float64]:
+        """Component standard deviations, float64 [K, dim]."""
+    def weights(self) -> npt.NDArray[np.float64]:
+        """Mixture weights, float64 [K], summing to 1."""
+    def ids(self) -> npt.NDArray[np.int64]:
+        """Member ids in row order, int64 [K]."""
+    def __len__(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def max_size(self) -> int: ...
+    @property
+    def dedup_threshold(self) -> float: ...
+    @property
+    def min_weight_factor(self) -> float: ...
+    @property
+    def next_id(self) -> int:
+        """The id the next successful ``add`` will return (ids are never reused)."""
+    def log_prob(self, z: _FloatArray) -> npt.NDArray[np.float64]:
+        """Log-density of the weighted mixture at ``z`` (float32/float64 [N, dim]), float64 [N]."""
+    def component_log_prob(self, z: _FloatArray) -> npt.NDArray[np.float64]:
+        """Unweighted component log-densities log N_j(z_i), float64 [N, K]."""
+    def sample(
+        self, n: int, seed: int, clamp: tuple[float, float] | Sequence[float] | None = (-1.0, 1.0)
+    ) -> npt.NDArray[np.float64]:
+        """``n`` mixture samples, float64 [n, dim], each coordinate clipped to ``clamp`` (None
+        disables). Same seed (0 <= seed < 2**64) -> same samples."""
+    def sample_with_components(
+        self, n: int, seed: int, clamp: tuple[float, float] | Sequence[float] | None = (-1.0, 1.0)
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+        """Like ``sample`` (the same points), plus the row index in ``ids()`` of each point's
+        component, int64 [n]."""
+    def entropy(self, n_samples: int, seed: int) -> float:
+        """Monte-Carlo entropy -mean log p(z) over ``n_samples`` unclamped mixture samples."""
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable snapshot (plain lists/floats/ints) with ``"format": "rsd.Population"``
+        and ``"version": 1``."""
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> Population:
+        """Rebuild from ``to_dict()`` output; ValueError naming the bad key otherwise."""
+    def __reduce__(self) -> tuple[Any, ...]: ...
