@@ -18,11 +18,13 @@ use rayon::prelude::*;
 use crate::core_err;
 use crate::error::CoreResult;
 
-/// Points per leaf bucket. 16 measured fastest for 16 queries at d = 2 and 4 (8 and 32 within ~15%).
+/// Points per leaf bucket. 16 measured best overall for 16 queries at d = 2 and 4 over 1e4-1e5 points
+/// (8 is ~10% slower; 32 is equal at d = 4 and up to 30% slower at d = 2, N = 1e4).
 const LEAF_SIZE: usize = 16;
 
-/// Below this many queries a rayon fan-out costs more than it saves (measured on 2 cores: at 16
-/// queries over 1e5 points the sequential loop wins).
+/// Below this many queries a rayon fan-out costs more than it saves. Measured on 2 (shared) cores over
+/// 1e5 points: 16 queries take 4 µs (d = 2) / 10 µs (d = 4) sequentially and 10-17 µs with rayon;
+/// 1024 queries at d = 4 take 1.2-1.4 ms sequentially and 0.8 ms with rayon (d = 2: no gain).
 const PARALLEL_MIN_QUERIES: usize = 256;
 
 /// Chunks of at most this many points are scanned directly instead of getting a cached tree:
@@ -44,16 +46,25 @@ impl Metric for Euclidean {
     }
 }
 
-/// Σ_a ((x_a − m_a)/s_a)²: the Mahalanobis distance of a diagonal Gaussian with standard deviations `s`.
-/// Dividing (rather than multiplying by 1/s²) matches the textbook log-density formula bit for bit.
-struct Standardized<'a> {
-    stds: &'a [f64],
+/// Σ_a ((x_a − m_a)/s_a)²: the Mahalanobis distance of a diagonal Gaussian with standard deviations `s`,
+/// computed as ((x_a − m_a)·(1/s_a))² because a multiply is several times cheaper than a divide
+/// (within an ulp per term of the divided form).
+struct Standardized {
+    inv_stds: Vec<f64>,
 }
 
-impl Metric for Standardized<'_> {
+impl Standardized {
+    fn new(stds: &[f64]) -> Standardized {
+        Standardized {
+            inv_stds: stds.iter().map(|s| 1.0 / s).collect(),
+        }
+    }
+}
+
+impl Metric for Standardized {
     #[inline(always)]
     fn term(&self, axis: usize, diff: f64) -> f64 {
-        let t = diff / self.stds[axis];
+        let t = diff * self.inv_stds[axis];
         t * t
     }
 }
@@ -141,22 +152,13 @@ impl KdTree {
     /// `points` is row-major with `dim` columns, non-empty; its first row has buffer index `first_index`.
     fn build(points: &[f64], dim: usize, first_index: usize) -> KdTree {
         let n = points.len() / dim;
-        let mut order: Vec<usize> = (0..n).collect();
-        let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 1);
-        let mut keys = Vec::with_capacity(n);
-        build_node(points, dim, &mut order, 0, &mut nodes, &mut keys);
-        let mut tree_points = Vec::with_capacity(points.len());
-        for &i in &order {
-            tree_points.extend_from_slice(&points[i * dim..(i + 1) * dim]);
-        }
-        for node in &mut nodes {
-            node.min_index += first_index;
-        }
+        let mut builder = Builder::new(points, dim, first_index);
+        builder.node(0, n);
         KdTree {
             dim,
-            points: tree_points,
-            index: order.into_iter().map(|i| first_index + i).collect(),
-            nodes,
+            points: builder.rows,
+            index: builder.index,
+            nodes: builder.nodes,
         }
     }
 
@@ -173,78 +175,188 @@ impl KdTree {
     }
 }
 
-/// Builds the subtree over `order` (positions `offset..offset + order.len()` of the final order),
-/// returns its node id. `keys` is scratch space for the median selection.
-fn build_node(
-    points: &[f64],
+/// Builds a tree by partitioning the rows themselves in place around a sampled median, so each
+/// level is a few sequential passes without index indirection (2-3x faster at N = 3e5 than an exact
+/// median selected through an index array). Any split value works for exactness; balance only
+/// matters for speed, and an exact median is the fallback when the sample misleads (duplicates).
+struct Builder {
     dim: usize,
-    order: &mut [usize],
-    offset: usize,
-    nodes: &mut Vec<Node>,
-    keys: &mut Vec<(f64, usize)>,
-) -> usize {
-    let id = nodes.len();
-    let count = order.len();
-    if count <= LEAF_SIZE {
-        nodes.push(Node {
-            kind: NodeKind::Leaf {
-                start: offset,
-                end: offset + count,
-            },
-            min_index: order.iter().copied().min().unwrap_or(usize::MAX),
-        });
-        return id;
-    }
-    let axis = widest_axis(points, dim, order);
-    let mid = count / 2;
-    // Selecting on a packed (coordinate, row) copy is much faster than comparing through `order`.
-    keys.clear();
-    keys.extend(order.iter().map(|&i| (points[i * dim + axis], i)));
-    keys.select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
-    let split = keys[mid].0;
-    for (slot, &(_, i)) in order.iter_mut().zip(keys.iter()) {
-        *slot = i;
-    }
-    nodes.push(Node {
-        kind: NodeKind::Leaf { start: 0, end: 0 },
-        min_index: usize::MAX,
-    });
-    let (lower, upper) = order.split_at_mut(mid);
-    let left = build_node(points, dim, lower, offset, nodes, keys);
-    let right = build_node(points, dim, upper, offset + mid, nodes, keys);
-    nodes[id] = Node {
-        kind: NodeKind::Split {
-            axis,
-            split,
-            left,
-            right,
-        },
-        min_index: nodes[left].min_index.min(nodes[right].min_index),
-    };
-    id
+    /// The points, ending up in tree order.
+    rows: Vec<f64>,
+    /// Buffer index of each row of `rows`.
+    index: Vec<usize>,
+    nodes: Vec<Node>,
+    sample: Vec<f64>,
+    keys: Vec<(f64, usize)>,
+    scratch_rows: Vec<f64>,
+    scratch_index: Vec<usize>,
 }
 
-/// The axis along which the rows in `order` spread most (first one on ties).
-fn widest_axis(points: &[f64], dim: usize, order: &[usize]) -> usize {
-    let mut lo = vec![f64::INFINITY; dim];
-    let mut hi = vec![f64::NEG_INFINITY; dim];
-    for &i in order {
-        let row = &points[i * dim..(i + 1) * dim];
-        for a in 0..dim {
-            lo[a] = lo[a].min(row[a]);
-            hi[a] = hi[a].max(row[a]);
+/// Rows sampled (evenly spaced) to estimate a node's median split value.
+const MEDIAN_SAMPLE: usize = 31;
+
+/// Rows sampled (evenly spaced) to choose a node's split axis.
+const SPREAD_SAMPLE: usize = 64;
+
+impl Builder {
+    fn new(points: &[f64], dim: usize, first_index: usize) -> Builder {
+        let n = points.len() / dim;
+        Builder {
+            dim,
+            rows: points.to_vec(),
+            index: (first_index..first_index + n).collect(),
+            nodes: Vec::with_capacity(4 * n / LEAF_SIZE + 1),
+            sample: Vec::with_capacity(MEDIAN_SAMPLE),
+            keys: Vec::new(),
+            scratch_rows: Vec::new(),
+            scratch_index: Vec::new(),
         }
     }
-    let mut best_axis = 0;
-    let mut best_spread = f64::NEG_INFINITY;
-    for a in 0..dim {
-        let spread = hi[a] - lo[a];
-        if spread > best_spread {
-            best_axis = a;
-            best_spread = spread;
+
+    /// Builds the subtree over rows `start..end`, returns its node id.
+    fn node(&mut self, start: usize, end: usize) -> usize {
+        let id = self.nodes.len();
+        let count = end - start;
+        if count <= LEAF_SIZE {
+            let min_index = self.index[start..end].iter().copied().min();
+            self.nodes.push(Node {
+                kind: NodeKind::Leaf { start, end },
+                min_index: min_index.unwrap_or(usize::MAX),
+            });
+            return id;
+        }
+        let axis = self.widest_axis(start, end);
+        let (mid, split) = self.split(start, end, axis);
+        self.nodes.push(Node {
+            kind: NodeKind::Leaf { start: 0, end: 0 },
+            min_index: usize::MAX,
+        });
+        let left = self.node(start, mid);
+        let right = self.node(mid, end);
+        self.nodes[id] = Node {
+            kind: NodeKind::Split {
+                axis,
+                split,
+                left,
+                right,
+            },
+            min_index: self.nodes[left].min_index.min(self.nodes[right].min_index),
+        };
+        id
+    }
+
+    fn value(&self, row: usize, axis: usize) -> f64 {
+        self.rows[row * self.dim + axis]
+    }
+
+    /// The axis along which a sample of rows `start..end` spreads most (first one on ties). A sample
+    /// is enough to pick a good axis and avoids a full pass per node.
+    fn widest_axis(&mut self, start: usize, end: usize) -> usize {
+        let dim = self.dim;
+        let count = end - start;
+        let taken = SPREAD_SAMPLE.min(count);
+        let mut best_axis = 0;
+        let mut best_spread = f64::NEG_INFINITY;
+        for axis in 0..dim {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for k in 0..taken {
+                let v = self.value(start + k * count / taken, axis);
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            if hi - lo > best_spread {
+                best_axis = axis;
+                best_spread = hi - lo;
+            }
+        }
+        best_axis
+    }
+
+    /// Reorders rows `start..end` into left (≤ split on `axis`) then right (≥ split); returns
+    /// (first right row, split), both sides non-empty and neither smaller than 1/16 of the rows.
+    fn split(&mut self, start: usize, end: usize, axis: usize) -> (usize, f64) {
+        let count = end - start;
+        let balanced = |mid: usize| (mid - start).min(end - mid) >= count / 16 && mid > start;
+        let pivot = self.sampled_median(start, end, axis);
+        let mid = self.partition(start, end, |v| v < pivot, axis);
+        if balanced(mid) {
+            return (mid, pivot);
+        }
+        let mid = self.partition(start, end, |v| v <= pivot, axis);
+        if balanced(mid) && mid < end {
+            return (mid, pivot);
+        }
+        let mid = start + count / 2;
+        (mid, self.select_exact_median(start, end, axis, mid - start))
+    }
+
+    fn sampled_median(&mut self, start: usize, end: usize, axis: usize) -> f64 {
+        let count = end - start;
+        let taken = MEDIAN_SAMPLE.min(count);
+        self.sample.clear();
+        for k in 0..taken {
+            let row = start + k * count / taken;
+            self.sample.push(self.rows[row * self.dim + axis]);
+        }
+        let (_, median, _) = self
+            .sample
+            .select_nth_unstable_by(taken / 2, f64::total_cmp);
+        *median
+    }
+
+    /// Hoare partition of rows `start..end`: rows whose `axis` value satisfies `goes_left` first.
+    /// Returns the first row of the rest.
+    fn partition(
+        &mut self,
+        start: usize,
+        end: usize,
+        goes_left: impl Fn(f64) -> bool,
+        axis: usize,
+    ) -> usize {
+        let (mut i, mut j) = (start, end);
+        loop {
+            while i < j && goes_left(self.value(i, axis)) {
+                i += 1;
+            }
+            while i < j && !goes_left(self.value(j - 1, axis)) {
+                j -= 1;
+            }
+            if i + 1 >= j {
+                return i;
+            }
+            self.swap_rows(i, j - 1);
+            i += 1;
+            j -= 1;
         }
     }
-    best_axis
+
+    fn swap_rows(&mut self, a: usize, b: usize) {
+        let dim = self.dim;
+        let (head, tail) = self.rows.split_at_mut(b * dim);
+        head[a * dim..(a + 1) * dim].swap_with_slice(&mut tail[..dim]);
+        self.index.swap(a, b);
+    }
+
+    /// Exact positional median: the `mid` lowest rows on `axis` first; returns the median value.
+    fn select_exact_median(&mut self, start: usize, end: usize, axis: usize, mid: usize) -> f64 {
+        let dim = self.dim;
+        let rows = &self.rows[start * dim..end * dim];
+        self.keys.clear();
+        self.keys
+            .extend(rows.chunks_exact(dim).map(|r| r[axis]).zip(0..end - start));
+        self.keys
+            .select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
+        self.scratch_rows.clear();
+        self.scratch_index.clear();
+        for &(_, r) in &self.keys {
+            self.scratch_rows
+                .extend_from_slice(&rows[r * dim..(r + 1) * dim]);
+            self.scratch_index.push(self.index[start + r]);
+        }
+        self.rows[start * dim..end * dim].copy_from_slice(&self.scratch_rows);
+        self.index[start..end].copy_from_slice(&self.scratch_index);
+        self.keys[mid].0
+    }
 }
 
 /// One best-first descent (near child first) with Arya–Mount offsets: `offsets[a]` is the query's
@@ -466,7 +578,7 @@ impl SeenBuffer {
             None => {
                 let tree = self.tree()?;
                 map_queries_with(means, stds, dim, |m, s| {
-                    tree.nearest(&Standardized { stds: s }, m)
+                    tree.nearest(&Standardized::new(s), m)
                 })
             }
             Some(k) => {
@@ -536,7 +648,7 @@ enum ChunkSearcher<'a> {
 
 impl ChunkSearcher<'_> {
     fn best_per_chunk(&self, mean: &[f64], stds: &[f64]) -> Vec<Best> {
-        let metric = Standardized { stds };
+        let metric = Standardized::new(stds);
         match self {
             ChunkSearcher::Scan {
                 points,
@@ -644,7 +756,7 @@ pub mod brute_force {
         means
             .chunks_exact(dim)
             .zip(stds.chunks_exact(dim))
-            .map(|(m, s)| scan(&Standardized { stds: s }, points, dim, 0, m).index)
+            .map(|(m, s)| scan(&Standardized::new(s), points, dim, 0, m).index)
             .collect()
     }
 }
