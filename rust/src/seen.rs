@@ -27,9 +27,13 @@ const LEAF_SIZE: usize = 16;
 /// 1024 queries at d = 4 take 1.2-1.4 ms sequentially and 0.8 ms with rayon (d = 2: no gain).
 const PARALLEL_MIN_QUERIES: usize = 256;
 
-/// Chunks of at most this many points are scanned directly instead of getting a cached tree:
-/// a tree over them would be a single leaf anyway.
-const BRUTE_FORCE_MAX_CHUNK: usize = 2 * LEAF_SIZE;
+/// Chunks of at most this many points are scanned directly instead of getting cached trees.
+/// Measured (16 Gaussians x 16 chunks, d = 4): scanning and cached trees tie at 64 points per chunk,
+/// trees win from 128 on (77 vs 94 µs; 111 vs 596 µs at 1024) and building them costs ~1.5 µs per point.
+const BRUTE_FORCE_MAX_CHUNK: usize = 64;
+
+/// Query dimensions up to this keep the search's per-axis offsets on the stack.
+const STACK_DIMS: usize = 16;
 
 /// How a coordinate difference on one axis contributes to the (squared) distance.
 trait Metric: Sync {
@@ -163,11 +167,21 @@ impl KdTree {
     }
 
     fn nearest<M: Metric>(&self, metric: &M, query: &[f64]) -> Best {
+        // Typical dims fit on the stack; searches over many tiny chunk trees would otherwise be
+        // dominated by this allocation.
+        let mut on_stack = [0.0; STACK_DIMS];
+        let mut on_heap = Vec::new();
+        let offsets = if self.dim <= STACK_DIMS {
+            &mut on_stack[..self.dim]
+        } else {
+            on_heap.resize(self.dim, 0.0);
+            &mut on_heap[..]
+        };
         let mut search = Search {
             tree: self,
             metric,
             query,
-            offsets: vec![0.0; self.dim],
+            offsets,
             best: Best::NONE,
         };
         search.visit(0, 0.0);
@@ -276,14 +290,14 @@ impl Builder {
     /// (first right row, split), both sides non-empty and neither smaller than 1/16 of the rows.
     fn split(&mut self, start: usize, end: usize, axis: usize) -> (usize, f64) {
         let count = end - start;
-        let balanced = |mid: usize| (mid - start).min(end - mid) >= count / 16 && mid > start;
+        let balanced = |mid: usize| (mid - start).min(end - mid) >= (count / 16).max(1);
         let pivot = self.sampled_median(start, end, axis);
         let mid = self.partition(start, end, |v| v < pivot, axis);
         if balanced(mid) {
             return (mid, pivot);
         }
         let mid = self.partition(start, end, |v| v <= pivot, axis);
-        if balanced(mid) && mid < end {
+        if balanced(mid) {
             return (mid, pivot);
         }
         let mid = start + count / 2;
@@ -365,7 +379,7 @@ struct Search<'t, M> {
     tree: &'t KdTree,
     metric: &'t M,
     query: &'t [f64],
-    offsets: Vec<f64>,
+    offsets: &'t mut [f64],
     best: Best,
 }
 
@@ -863,6 +877,34 @@ mod tests {
     }
 
     #[test]
+    fn heavily_duplicated_points_build_a_balanced_exact_tree() {
+        // 99% of the points are one value: the sampled median is useless, the exact fallback must
+        // keep the tree shallow (a degenerate tree would overflow the stack here).
+        let mut rng = Rng::seed_from_u64(10);
+        let dim = 2;
+        let points: Vec<f64> = (0..50_000 * dim)
+            .map(|_| {
+                if rng.below(100) == 0 {
+                    rng.uniform()
+                } else {
+                    0.5
+                }
+            })
+            .collect();
+        let queries = uniform_points(&mut rng, 50, dim);
+        let stds = uniform_stds(&mut rng, 50, dim);
+        let mut buf = buffer_with(&points, dim);
+        assert_eq!(
+            buf.nearest(&queries).unwrap(),
+            brute_force::nearest(&points, dim, &queries)
+        );
+        assert_eq!(
+            buf.argmax_log_prob(&queries, &stds, None).unwrap(),
+            brute_force::argmax_log_prob(&points, dim, &queries, &stds)
+        );
+    }
+
+    #[test]
     fn all_identical_points_return_index_zero() {
         let mut buf = buffer_with(&[0.25; 2 * 500], 2);
         let (idx, dist) = buf.nearest(&[0.25, 0.25, 1.0, 0.25]).unwrap();
@@ -897,7 +939,15 @@ mod tests {
         let mut rng = Rng::seed_from_u64(5);
         for dim in [2, 4] {
             // Chunk sizes on both sides of the brute-force threshold, with remainders.
-            for (n, k) in [(1, 1), (7, 7), (96, 16), (100, 16), (1000, 16), (5003, 3)] {
+            for (n, k) in [
+                (1, 1),
+                (7, 7),
+                (96, 16),
+                (100, 16),
+                (1000, 16),
+                (2000, 16),
+                (5003, 3),
+            ] {
                 let points = uniform_points(&mut rng, n, dim);
                 let means = uniform_points(&mut rng, 10, dim);
                 let stds = uniform_stds(&mut rng, 10, dim);
