@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -29,7 +30,8 @@ def brute_log_prob(points: np.ndarray, means: np.ndarray, stds: np.ndarray) -> n
     d = points.shape[1]
     quad = (((points[None, :, :] - means[:, None, :]) / stds[:, None, :]) ** 2).sum(-1)
     norm = np.log(stds).sum(-1)[:, None] + 0.5 * d * math.log(2 * math.pi)
-    return -0.5 * quad - norm
+    log_prob: np.ndarray = -0.5 * quad - norm
+    return log_prob
 
 
 def brute_chunked(lp: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -108,10 +110,12 @@ def test_chunked_maximum_matches_brute_force(
 
 
 def test_chunks_reproduce_the_authors_reshape_and_review() -> None:
-    """SPEC §7.3: reshape to [N/B, B, d], log q -> [N/B, B], re-view (not transpose) as [B, N/B], max."""
+    """SPEC §7.3: reshape to [N/B, B, d], log q -> [N/B, B], re-view (not transpose) as [B, N/B],
+    max over the last axis."""
     rng = np.random.default_rng(0)
     b, d = 16, 4
-    points = rng.uniform(-1, 1, (16 * 7 + 5, d))  # the remainder is truncated, as in the authors' code
+    # The remainder (5 points) is truncated, as in the authors' code.
+    points = rng.uniform(-1, 1, (16 * 7 + 5, d))
     mean, std = rng.uniform(-1, 1, d), rng.uniform(0.1, 0.5, d)
     n_use = len(points) // b * b
     x = points[:n_use].reshape(n_use // b, b, d)
@@ -238,7 +242,9 @@ ONES = np.ones((2, 3))
         (lambda b: b.max_log_prob(GOOD, ONES, chunks=5), ValueError, "chunks"),
     ],
 )
-def test_bad_input_raises_naming_the_argument(call, error, name) -> None:  # type: ignore[no-untyped-def]
+def test_bad_input_raises_naming_the_argument(
+    call: Callable[[SeenBuffer], object], error: type[Exception], name: str
+) -> None:
     buf = filled(np.zeros((4, 3)))
     with pytest.raises(error, match=name):
         call(buf)
@@ -259,6 +265,6 @@ def test_dim_must_be_positive(dim: int) -> None:
         lambda b: b.max_log_prob(np.zeros((1, 2)), np.ones((1, 2)), chunks=1),
     ],
 )
-def test_querying_an_empty_buffer_raises(call) -> None:  # type: ignore[no-untyped-def]
+def test_querying_an_empty_buffer_raises(call: Callable[[SeenBuffer], object]) -> None:
     with pytest.raises(ValueError, match="empty"):
         call(SeenBuffer(2))
