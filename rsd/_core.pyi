@@ -76,7 +76,58 @@ class CoverageGrid:
 
 # ---- SeenBuffer ----
 @final
-class SeenBuffer: ...
+class SeenBuffer:
+    """Points in representation space with exact nearest-neighbour and max-Gaussian-density queries.
+
+    An exact KD-tree (rebuilt lazily on the first query after `extend`/`clear`) answers every query
+    exactly as a brute-force scan would; exact ties go to the lowest insertion index, like numpy's
+    first-occurrence argmin/argmax. The GIL is released around tree building and queries.
+    """
+
+    def __new__(cls, dim: int) -> SeenBuffer:
+        """An empty buffer of `dim`-dimensional points; `dim` must be > 0 (else ValueError)."""
+    def extend(self, points: npt.NDArray[np.floating]) -> None:
+        """Append points of shape [N, dim] (float32 or float64, finite); N = 0 is a no-op.
+
+        TypeError for a non-array or a non-float dtype; ValueError for a wrong shape or NaN/inf.
+        """
+    def clear(self) -> None:
+        """Remove all points."""
+    def __len__(self) -> int: ...
+    @property
+    def dim(self) -> int:
+        """Dimension of the points."""
+    def points(self) -> npt.NDArray[np.float64]:
+        """A float64 copy of all points, shape [N, dim], in insertion order."""
+    def nearest(
+        self, queries: npt.NDArray[np.floating]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """For each query row of [M, dim]: (index of the nearest point, Euclidean distance), both [M].
+
+        ValueError if the buffer is empty.
+        """
+    def argmax_log_prob(
+        self,
+        means: npt.NDArray[np.floating],
+        stds: npt.NDArray[np.floating],
+        chunks: int | None = None,
+    ) -> npt.NDArray[np.int64]:
+        """Index of the point of highest density under each diagonal Gaussian N(mean, diag(std²)).
+
+        `means`, `stds`: [M, dim], same shape, stds finite and > 0. Returns int64 [M]. With
+        `chunks = k` (the authors' chunked maximum, SPEC §7.3): the first (N // k) * k points in
+        insertion order are split into k contiguous chunks of N // k points and each chunk gets its
+        own argmax (a global buffer index); returns int64 [M, k]. ValueError for an empty buffer,
+        k < 1 or k > N, stds <= 0 or non-finite, and shape mismatches.
+        """
+    def max_log_prob(
+        self,
+        means: npt.NDArray[np.floating],
+        stds: npt.NDArray[np.floating],
+        chunks: int | None = None,
+    ) -> npt.NDArray[np.float64]:
+        """max over points of log N(x; m, s) = -1/2 Σ((x-m)/s)² - Σ ln s - (d/2) ln 2π, float64 [M]
+        (or [M, k] with `chunks = k`, see `argmax_log_prob`)."""
 
 # ---- Population ----
 @final

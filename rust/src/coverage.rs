@@ -75,7 +75,7 @@ impl BatchBox {
         let height = (hy as i64 - ly as i64 + 1) as u64;
         let area = width.checked_mul(height)?;
         let limit = (64 * cells.len() as u64).max(1 << 16);
-        (area <= limit).then(|| BatchBox {
+        (area <= limit).then_some(BatchBox {
             min_x: lx as i64,
             min_y: ly as i64,
             width: width as usize,

@@ -640,7 +640,9 @@ mod tests {
     }
 
     /// A path whose values encode (path, step) so that gathered rows can be checked.
-    fn path(pid: usize, t: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+    type Columns = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+    fn path(pid: usize, t: usize) -> Columns {
         let v = |s: usize, c: usize| (pid * 1000 + s * 10 + c) as f32;
         let obs = (0..t).flat_map(|s| (0..3).map(move |c| v(s, c))).collect();
         let next = (0..t)

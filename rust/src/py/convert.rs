@@ -15,7 +15,6 @@ use pyo3::prelude::*;
 pub struct Matrix<T> {
     pub data: Vec<T>,
     pub rows: usize,
-    pub cols: usize,
 }
 
 /// Element types we convert float input into.
@@ -164,7 +163,6 @@ pub fn float_matrix<T: FromFloat>(
     Ok(Matrix {
         data,
         rows: shape[0],
-        cols: shape[1],
     })
 }
 
