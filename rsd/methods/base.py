@@ -1,0 +1,181 @@
+"""The method interface and the helpers every method (and the SAC learner) shares.
+
+A method owns the representation φ (or DADS's skill dynamics), its optimisers and dual variable, the skill
+prior and the intrinsic reward. The trainer calls, per gradient step::
+
+    metrics = method.update_representation(batch)   # φ step then λ step (SPEC §5, §9)
+    rewards = method.rewards(batch)                 # with the updated φ (SPEC §6.1)
+    metrics |= sac.update(batch, rewards)           # Q → π → α → Polyak (SPEC §6.2)
+
+``cfg`` is any object with the ``TrainConfig`` attribute names (rsd.config is not imported here, so the
+config module can import these helpers). The ``effective_*`` functions resolve the config's "auto" values.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Iterable, Mapping
+from contextlib import AbstractContextManager
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from rsd.batch import Batch
+from rsd.nets import autocast
+
+RSD_GRAD_CLIP = 3.0
+LAMBDA_INIT = {"rsd": 20.0, "metra": 30.0}
+DEFAULT_LAMBDA_INIT = 30.0
+
+
+def effective_grad_clip(cfg: Any, method: str | None = None) -> float:
+    """Global-norm gradient clip: ``grad_clip_norm`` −1 (auto) ⇒ 3 for rsd, 0 (off) for the baselines (SPEC §2).
+
+    ``method`` defaults to ``cfg.method``.
+    """
+    value = float(cfg.grad_clip_norm)
+    if value < 0:
+        return RSD_GRAD_CLIP if (method or cfg.method) == "rsd" else 0.0
+    return value
+
+
+def effective_lambda_init(cfg: Any, method: str | None = None) -> float:
+    """Initial dual λ: ``dual_lambda_init`` 0 (auto) ⇒ 20 for rsd (RSD's main), 30 otherwise (METRA's main).
+
+    ``method`` defaults to ``cfg.method``.
+    """
+    value = float(cfg.dual_lambda_init)
+    if value == 0:
+        return LAMBDA_INIT.get(method or cfg.method, DEFAULT_LAMBDA_INIT)
+    if value < 0:
+        raise ValueError(f"dual_lambda_init must be > 0 (or 0 for auto), got {value}")
+    return value
+
+
+def effective_skill_dim(cfg: Any) -> int:
+    """Skill dim: ``skill_dim`` 0 (auto) ⇒ 2 for pointmaze-* envs, 4 for ant envs (SPEC §14, §15.2)."""
+    if int(cfg.skill_dim) > 0:
+        return int(cfg.skill_dim)
+    env = str(cfg.env)
+    if env.startswith("pointmaze"):
+        return 2
+    if env.startswith("ant"):
+        return 4
+    raise ValueError(f"skill_dim = 0 (auto) is only defined for pointmaze-* and ant* envs, not {env!r}")
+
+
+def unit_vector_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    """``g / ‖g‖`` with ``g ~ N(0, I_d)`` (METRA/LSD prior; RSD before the buffer is ready), float32 [n, d]."""
+    g = rng.standard_normal((n, dim))
+    return (g / np.linalg.norm(g, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def gaussian_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    """``z ~ N(0, I_d)`` (DIAYN/DADS prior), float32 [n, d]."""
+    return rng.standard_normal((n, dim)).astype(np.float32)
+
+
+def gradient_step(
+    optimizer: torch.optim.Optimizer, loss: Tensor, params: list[Tensor], clip: float
+) -> None:
+    """zero_grad → backward → (global-norm clip at ``clip`` if > 0) → step, without a host sync."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if clip > 0:
+        torch.nn.utils.clip_grad_norm_(params, clip, foreach=True)
+    optimizer.step()
+
+
+def finalize_metrics(losses: Mapping[str, Tensor], extras: Mapping[str, Tensor]) -> dict[str, float]:
+    """One device→host transfer for all metrics; raise ``FloatingPointError`` naming the first bad loss.
+
+    Keys: ``loss_<name>`` for each loss, the extras' own names. Losses are checked in insertion order.
+    """
+    tensors = [t.detach().reshape(()).float() for t in (*losses.values(), *extras.values())]
+    values = torch.stack(tensors).tolist()
+    for name, value in zip(losses, values):
+        if not math.isfinite(value):
+            raise FloatingPointError(f"non-finite {name} loss")
+    names = [f"loss_{k}" for k in losses] + list(extras)
+    return dict(zip(names, values))
+
+
+def adam(params: Iterable[Tensor], lr: float) -> torch.optim.Adam:
+    """Adam with default betas/eps, as every optimiser of the authors (SPEC §2)."""
+    return torch.optim.Adam(list(params), lr=lr)
+
+
+class Scalar(nn.Module):
+    """A learnable scalar stored as its logarithm (log λ, log α)."""
+
+    def __init__(self, value: float):
+        super().__init__()
+        self.log = nn.Parameter(torch.tensor(math.log(value), dtype=torch.float32))
+
+    def value(self) -> Tensor:
+        return self.log.exp()
+
+
+class Method(abc.ABC):
+    """One skill-discovery method (SPEC §5, §9). Subclasses register their modules and optimisers."""
+
+    name: str = ""
+
+    def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
+        self.cfg = cfg
+        self.obs_dim = obs_dim
+        self.action_dim = action_dim
+        self.skill_dim = skill_dim
+        self.device = torch.device(device)
+        self.grad_clip = effective_grad_clip(cfg, self.name)
+        self.modules: dict[str, nn.Module] = {}
+        self.optimizers: dict[str, torch.optim.Optimizer] = {}
+
+    def autocast(self) -> AbstractContextManager[object]:
+        return autocast(self.cfg.precision, self.device)
+
+    @abc.abstractmethod
+    def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """[n, d] float32 skills from the method's prior."""
+
+    @abc.abstractmethod
+    def update_representation(self, batch: Batch) -> dict[str, float]:
+        """One representation step (φ then λ; DADS: skill dynamics); metrics as Python floats."""
+
+    @abc.abstractmethod
+    def rewards(self, batch: Batch) -> Tensor:
+        """[B] intrinsic rewards with the current (just updated) representation, no gradient."""
+
+    @abc.abstractmethod
+    def represent(self, obs: Tensor) -> Tensor:
+        """[N, d] representation of observations (ψ(φ(s)) for RSD, φ(s) otherwise), no gradient."""
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "method": self.name,
+            "modules": {k: m.state_dict() for k, m in self.modules.items()},
+            "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
+        }
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        if d.get("method") != self.name:
+            raise ValueError(f"state is for method {d.get('method')!r}, not {self.name!r}")
+        _check_keys("modules", d["modules"], self.modules)
+        _check_keys("optimizers", d["optimizers"], self.optimizers)
+        for k, m in self.modules.items():
+            m.load_state_dict(d["modules"][k])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(d["optimizers"][k])
+
+    def _register(self, name: str, module: nn.Module) -> Any:
+        module.to(self.device)
+        self.modules[name] = module
+        return module
+
+
+def _check_keys(what: str, got: Mapping[str, Any], expected: Mapping[str, Any]) -> None:
+    if set(got) != set(expected):
+        raise ValueError(f"state {what} keys {sorted(got)} do not match {sorted(expected)}")

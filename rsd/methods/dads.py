@@ -1,0 +1,136 @@
+"""DADS (Sharma et al., 2020) as in METRA's ``iod/dads.py`` (SPEC §9.2).
+
+Skill dynamics q(Δs | s, z) is a Gaussian with fixed std 1 over the BatchNorm-normalised state change; its
+input state and its target pass through BatchNorm layers (momentum 0.01; the target one non-affine) that are in
+train mode only during the skill-dynamics update. The input BatchNorm is affine, but its scale/shift are not in
+the authors' optimiser (it holds only the skill-dynamics network), so they stay at 1/0: we keep them frozen.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from rsd.batch import Batch
+from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
+from rsd.nets import MLP, Encoder
+
+BATCHNORM_MOMENTUM = 0.01
+LOG_RATIO_CLIP = 50.0
+# Rows per skill-dynamics forward when scoring the L alternative skills (bounds the activation memory).
+ALT_CHUNK_ROWS = 32768
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def unit_normal_log_prob(x: Tensor, mean: Tensor) -> Tensor:
+    """log N(x; mean, I) summed over the last axis."""
+    return (-0.5 * (x - mean).square() - _HALF_LOG_2PI).sum(dim=-1)
+
+
+def dads_reward(log_q: Tensor, alt_log_q: Tensor) -> Tensor:
+    """log(L+1) − log(1 + Σ_l exp(clip(log q(Δ|s,z_l) − log q(Δ|s,z), −50, 50))); ``alt_log_q`` [L, B] → [B]."""
+    n_alt = alt_log_q.shape[0]
+    ratio = torch.clamp(alt_log_q - log_q.unsqueeze(0), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
+    return math.log(n_alt + 1) - torch.log(1.0 + torch.exp(ratio).sum(dim=0))
+
+
+def masked_mean(values: Tensor, dones: Tensor) -> Tensor:
+    """Mean over the non-terminal transitions (``Σ v·(1−d) / (Σ(1−d) + 1e-12)``, as the authors)."""
+    mask = 1.0 - dones
+    return (values * mask).sum() / (mask.sum() + 1e-12)
+
+
+class DADS(Method):
+    """Skill-dynamics training in :meth:`update_representation`; z ~ N(0, I); L = ``cfg.dads_alt_skills``."""
+
+    name = "dads"
+
+    def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
+        super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
+        self.skill_dynamics: MLP = self._register(
+            "skill_dynamics",
+            MLP(
+                obs_dim + skill_dim,
+                obs_dim,
+                cfg.hidden_dim,
+                cfg.hidden_layers,
+                torch.relu,
+                nn.init.xavier_uniform_,
+                nn.init.xavier_uniform_,
+            ),
+        )
+        input_norm = nn.BatchNorm1d(obs_dim, momentum=BATCHNORM_MOMENTUM)
+        input_norm.requires_grad_(False)
+        self.input_norm: nn.BatchNorm1d = self._register("input_norm", input_norm.eval())
+        self.target_norm: nn.BatchNorm1d = self._register(
+            "target_norm", nn.BatchNorm1d(obs_dim, momentum=BATCHNORM_MOMENTUM, affine=False).eval()
+        )
+        # φ is built but never trained by DADS (as in the authors' code); it only backs represent().
+        self.encoder: Encoder = self._register(
+            "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
+        )
+        self.sd_params = list(self.skill_dynamics.parameters())
+        self.optimizers["skill_dynamics"] = adam(self.sd_params, cfg.lr_phi)
+        self.n_alt = int(cfg.dads_alt_skills)
+
+    def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return gaussian_skills(n, self.skill_dim, rng)
+
+    def _predict(self, obs_normed: Tensor, skills: Tensor) -> Tensor:
+        with self.autocast():
+            return self.skill_dynamics(torch.cat([obs_normed, skills], dim=-1))
+
+    def _normalise(self, batch: Batch) -> tuple[Tensor, Tensor]:
+        return self.input_norm(batch.obs), self.target_norm(batch.next_obs - batch.obs)
+
+    def update_representation(self, batch: Batch) -> dict[str, float]:
+        self.input_norm.train()
+        self.target_norm.train()
+        try:
+            obs_normed, target = self._normalise(batch)
+            log_q = unit_normal_log_prob(target, self._predict(obs_normed, batch.skills))
+        finally:
+            self.input_norm.eval()
+            self.target_norm.eval()
+        loss = -masked_mean(log_q, batch.dones)
+        gradient_step(self.optimizers["skill_dynamics"], loss, self.sd_params, self.grad_clip)
+        return finalize_metrics({"skill_dynamics": loss}, {"sd_log_q": log_q.detach().mean()})
+
+    @torch.no_grad()
+    def rewards(self, batch: Batch) -> Tensor:
+        obs_normed, target = self._normalise(batch)
+        log_q = unit_normal_log_prob(target, self._predict(obs_normed, batch.skills))
+        n = batch.size
+        # Row l·B + b pairs transition b with alternative skill l (the authors' layout).
+        alt_skills = torch.randn(self.n_alt * n, self.skill_dim, device=self.device)
+        obs_rep = obs_normed.repeat(self.n_alt, 1)
+        target_rep = target.repeat(self.n_alt, 1)
+        alt_log_q = torch.cat(
+            [
+                unit_normal_log_prob(
+                    target_rep[i : i + ALT_CHUNK_ROWS],
+                    self._predict(obs_rep[i : i + ALT_CHUNK_ROWS], alt_skills[i : i + ALT_CHUNK_ROWS]),
+                )
+                for i in range(0, self.n_alt * n, ALT_CHUNK_ROWS)
+            ]
+        ).view(self.n_alt, n)
+        return dads_reward(log_q, alt_log_q)
+
+    @torch.no_grad()
+    def represent(self, obs: Tensor) -> Tensor:
+        """φ(s) of the (untrained) encoder, as the authors' DADS keeps one; see ``skill_dynamics_mean``."""
+        with self.autocast():
+            return self.encoder.mean(obs)
+
+    @torch.no_grad()
+    def skill_dynamics_mean(self, obs: Tensor, skills: Tensor) -> Tensor:
+        """Predicted mean state change in raw units: μ·σ_target + mean_target (for zero-shot skill choice)."""
+        mu = self._predict(self.input_norm(obs), skills)
+        var = self.target_norm.running_var
+        mean = self.target_norm.running_mean
+        assert var is not None and mean is not None
+        return mu * torch.sqrt(var + self.target_norm.eps) + mean

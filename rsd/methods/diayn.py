@@ -1,0 +1,52 @@
+"""DIAYN (Eysenbach et al., 2019) via METRA's flags ``--inner 0 --unit_length 0 --dual_reg 0`` (SPEC §9.2)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rsd.batch import Batch
+from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
+from rsd.nets import Encoder, diagonal_normal_log_prob
+
+
+class DIAYN(Method):
+    """φ is a Gaussian discriminator q(z | s′) with a learned state-dependent std; φ minimises −log q(z|s′),
+    the reward is log q(z|s′) (no −log p(z) constant); z ~ N(0, I)."""
+
+    name = "diayn"
+
+    def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
+        super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
+        self.encoder: Encoder = self._register(
+            "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
+        )
+        self.phi_params = list(self.encoder.parameters())
+        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+
+    def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return gaussian_skills(n, self.skill_dim, rng)
+
+    def _log_q(self, batch: Batch) -> Tensor:
+        with self.autocast():
+            mean, log_std = self.encoder(batch.next_obs)
+        return diagonal_normal_log_prob(batch.skills, mean, log_std)
+
+    def update_representation(self, batch: Batch) -> dict[str, float]:
+        log_q = self._log_q(batch)
+        loss_phi = -log_q.mean()
+        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+        return finalize_metrics({"phi": loss_phi}, {"log_q": log_q.detach().mean()})
+
+    @torch.no_grad()
+    def rewards(self, batch: Batch) -> Tensor:
+        return self._log_q(batch)
+
+    @torch.no_grad()
+    def represent(self, obs: Tensor) -> Tensor:
+        """The discriminator mean φ(s)."""
+        with self.autocast():
+            return self.encoder.mean(obs)

@@ -1,0 +1,96 @@
+"""METRA (Park et al., ICLR 2024) as run by the RSD comparison (SPEC §9.1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rsd.batch import Batch
+from rsd.methods.base import (
+    Method,
+    Scalar,
+    adam,
+    effective_lambda_init,
+    finalize_metrics,
+    gradient_step,
+    unit_vector_skills,
+)
+from rsd.nets import Encoder
+
+
+def inner_product_reward(phi_s: Tensor, phi_next: Tensor, skills: Tensor) -> Tensor:
+    """r = (φ(s′) − φ(s))ᵀ z, [B]."""
+    return ((phi_next - phi_s) * skills).sum(dim=-1)
+
+
+def metra_constraint(phi_s: Tensor, phi_next: Tensor, dual_slack: float) -> Tensor:
+    """c = min(1 − mean_dims((φ(s′) − φ(s))²), ε): the mean over the d dims, i.e. ‖Δφ‖² ≤ d, [B]."""
+    return torch.clamp(1.0 - (phi_next - phi_s).square().mean(dim=-1), max=dual_slack)
+
+
+class METRA(Method):
+    """φ maximises mean(r + λ̄·c); log λ minimises log λ · mean(c̄) (§5.1); unit-vector skills."""
+
+    name = "metra"
+    spectral_norm = False
+    dual_constraint = True
+
+    def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
+        super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
+        self.encoder: Encoder = self._register(
+            "encoder",
+            Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers, spectral_norm=self.spectral_norm),
+        )
+        self.phi_params = list(self.encoder.parameters())
+        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+        if self.dual_constraint:
+            self.dual: Scalar = self._register("dual", Scalar(effective_lambda_init(cfg, self.name)))
+            self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
+
+    def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return unit_vector_skills(n, self.skill_dim, rng)
+
+    def _phi_pair(self, batch: Batch) -> tuple[Tensor, Tensor]:
+        n = batch.size
+        with self.autocast():
+            phi = self.encoder.mean(torch.cat([batch.obs, batch.next_obs], dim=0))
+        return phi[:n], phi[n:]
+
+    def update_representation(self, batch: Batch) -> dict[str, float]:
+        phi_s, phi_next = self._phi_pair(batch)
+        reward = inner_product_reward(phi_s, phi_next, batch.skills)
+        extras = {"phi_reward": reward.detach().mean()}
+        if not self.dual_constraint:
+            loss_phi = -reward.mean()
+            gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+            return finalize_metrics({"phi": loss_phi}, extras)
+
+        constraint = metra_constraint(phi_s, phi_next, self.cfg.dual_slack)
+        lam = self.dual.value()
+        loss_phi = -(reward + lam.detach() * constraint).mean()
+        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+
+        constraint_mean = constraint.detach().mean()
+        loss_lambda = self.dual.log * constraint_mean
+        gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
+        extras |= {"lambda": lam, "constraint": constraint_mean}
+        return finalize_metrics({"phi": loss_phi, "lambda": loss_lambda}, extras)
+
+    @torch.no_grad()
+    def rewards(self, batch: Batch) -> Tensor:
+        phi_s, phi_next = self._phi_pair(batch)
+        return inner_product_reward(phi_s, phi_next, batch.skills)
+
+    @torch.no_grad()
+    def represent(self, obs: Tensor) -> Tensor:
+        was_training = self.encoder.training
+        # eval: a query must not advance LSD's power iteration.
+        self.encoder.eval()
+        try:
+            with self.autocast():
+                return self.encoder.mean(obs)
+        finally:
+            self.encoder.train(was_training)

@@ -1,0 +1,123 @@
+"""RSD's bounded representation, φ objective with dual constraint and goal-distance reward (SPEC §4–§6.1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rsd.batch import Batch
+from rsd.methods.base import (
+    Method,
+    Scalar,
+    adam,
+    effective_lambda_init,
+    finalize_metrics,
+    gradient_step,
+    unit_vector_skills,
+)
+from rsd.nets import Encoder
+
+DIRECTION_EPS = 1e-8
+
+
+def psi(phi: Tensor, max_path_length: int) -> Tensor:
+    """ψ = tanh(2φ/T) (SPEC §4)."""
+    return torch.tanh((2.0 / max_path_length) * phi)
+
+
+def rsd_phi_terms(
+    psi_s: Tensor, psi_next: Tensor, psi_0: Tensor, skills: Tensor, max_path_length: int, dual_slack: float
+) -> dict[str, Tensor]:
+    """Per-transition terms of the φ objective (SPEC §5), each [B].
+
+    ``direction``: (ψ_s′ − ψ_s)·u with u = (z − ψ_s)/(‖z − ψ_s‖ + 1e-8) computed from a *detached* ψ_s;
+    ``constraint``: min(1/T − ‖ψ_s − ψ_s′‖, ε/T); ``centring``: −‖ψ_0‖.
+    """
+    to_goal = skills - psi_s.detach()
+    u = to_goal / (torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True) + DIRECTION_EPS)
+    step = psi_next - psi_s
+    direction = (step * u).sum(dim=-1)
+    step_len = torch.linalg.vector_norm(step, dim=-1)
+    constraint = torch.clamp(1.0 / max_path_length - step_len, max=dual_slack / max_path_length)
+    centring = -torch.linalg.vector_norm(psi_0, dim=-1)
+    return {"direction": direction, "constraint": constraint, "centring": centring, "step_len": step_len}
+
+
+def rsd_phi_objective(terms: dict[str, Tensor], lam: Tensor, centring_weight: float) -> Tensor:
+    """J_φ = mean[direction + λ̄·constraint + w·centring] with λ̄ detached (maximised)."""
+    per = terms["direction"] + lam.detach() * terms["constraint"] + centring_weight * terms["centring"]
+    return per.mean()
+
+
+def rsd_reward(
+    psi_s: Tensor, psi_next: Tensor, skills: Tensor, max_path_length: int, max_step: int
+) -> Tensor:
+    """r = (1/δ)·clip(‖z − ψ_s‖ − ‖z − ψ_s′‖, −kδ, kδ), δ = 1/T (SPEC §6.1), [B]."""
+    delta = 1.0 / max_path_length
+    progress = torch.linalg.vector_norm(skills - psi_s, dim=-1) - torch.linalg.vector_norm(
+        skills - psi_next, dim=-1
+    )
+    return (1.0 / delta) * torch.clamp(progress, min=-max_step * delta, max=max_step * delta)
+
+
+class RSD(Method):
+    name = "rsd"
+
+    def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
+        super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
+        self.encoder: Encoder = self._register(
+            "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
+        )
+        self.dual: Scalar = self._register("dual", Scalar(effective_lambda_init(cfg, self.name)))
+        # Only the mean network is trained; the std net never gets a gradient (SPEC §2).
+        self.phi_params = list(self.encoder.parameters())
+        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+        self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
+
+    def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Unit vectors: RSD's skills before the buffer is ready (the generator takes over later, SPEC §7.4)."""
+        return unit_vector_skills(n, self.skill_dim, rng)
+
+    def _psi(self, obs: Tensor) -> Tensor:
+        with self.autocast():
+            phi = self.encoder.mean(obs)
+        return psi(phi, self.cfg.max_path_length)
+
+    def update_representation(self, batch: Batch) -> dict[str, float]:
+        cfg = self.cfg
+        n = batch.size
+        psi_all = self._psi(torch.cat([batch.obs, batch.next_obs, batch.s0], dim=0))
+        psi_s, psi_next, psi_0 = psi_all[:n], psi_all[n : 2 * n], psi_all[2 * n :]
+        terms = rsd_phi_terms(psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack)
+        lam = self.dual.value()
+        loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)
+        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+
+        constraint = terms["constraint"].detach().mean()
+        loss_lambda = self.dual.log * constraint
+        gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
+        return finalize_metrics(
+            {"phi": loss_phi, "lambda": loss_lambda},
+            {
+                "lambda": lam,
+                "constraint": constraint,
+                "direction": terms["direction"].detach().mean(),
+                "centring": terms["centring"].detach().mean(),
+                "step_len": terms["step_len"].detach().mean(),
+            },
+        )
+
+    @torch.no_grad()
+    def rewards(self, batch: Batch) -> Tensor:
+        n = batch.size
+        psi_both = self._psi(torch.cat([batch.obs, batch.next_obs], dim=0))
+        return rsd_reward(
+            psi_both[:n], psi_both[n:], batch.skills, self.cfg.max_path_length, self.cfg.repr_max_step
+        )
+
+    @torch.no_grad()
+    def represent(self, obs: Tensor) -> Tensor:
+        return self._psi(obs)

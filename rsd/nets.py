@@ -1,0 +1,263 @@
+"""Networks shared by every method: MLP, tanh-Gaussian policy, twin Q and the encoder φ (SPEC §2).
+
+Initialisation and clamps follow the authors' garage modules:
+
+* policy: tanh hidden layers, hidden weights xavier-uniform, both heads xavier-normal × 0.1, zero biases
+  (log-std bias log 1 = 0), log σ clamped to [log 1e-6, 2], TanhNormal log-prob with the pre-tanh value;
+* Q: relu, xavier-normal hidden and output weights, zero biases;
+* φ: relu, xavier-uniform everywhere, an independent std network (init std 1, min std 1e-6), optional
+  spectral normalisation of every linear layer (LSD).
+
+Mixed precision: callers wrap forwards in :func:`autocast`; every network's *output* layer runs in fp32
+(``fp32_output``) because φ(s′) − φ(s) and TD errors lose their meaning at bf16 resolution, and the output
+layers are a negligible share of the FLOPs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+LOG_STD_MIN = math.log(1e-6)
+LOG_STD_MAX = 2.0
+TANH_EPS = 1e-6
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+Init = Callable[[Tensor], object]
+
+
+def autocast(precision: str, device: torch.device | str) -> AbstractContextManager[object]:
+    """The bf16 autocast context for ``precision == "bf16"``, a disabled one otherwise."""
+    device_type = torch.device(device).type
+    return torch.autocast(device_type=device_type, dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
+def xavier_normal_scaled(tensor: Tensor, gain: float = 1.0, multiplier: float = 0.1) -> Tensor:
+    """Xavier-normal init scaled by ``multiplier`` (the authors' ``xavier_normal_ex``, policy heads)."""
+    fan_in, fan_out = nn.init._calculate_fan_in_and_fan_out(tensor)
+    std = gain * math.sqrt(2.0 / float(fan_in + fan_out))
+    with torch.no_grad():
+        return tensor.normal_(0.0, std * multiplier)
+
+
+class SpectralLinear(nn.Linear):
+    """A linear layer whose weight is divided by its spectral norm, estimated by power iteration.
+
+    Mirrors ``torch.nn.utils.spectral_norm`` (random unit ``u``/``v`` at construction, ``v`` then ``u`` updated
+    on every forward in training mode, σ = uᵀWv with gradient through W, stored vectors used as they are in
+    eval mode) but runs the power iteration in fp32 outside autocast, and lets the caller choose how many
+    iterations one forward performs (LSD batches two of the authors' forwards into one, see
+    :class:`rsd.methods.lsd.LSD`).
+    """
+
+    def __init__(self, in_features: int, out_features: int, power_iterations: int = 1, eps: float = 1e-12):
+        super().__init__(in_features, out_features)
+        self.power_iterations = power_iterations
+        self.eps = eps
+        self.register_buffer("_u", F.normalize(torch.randn(out_features), dim=0, eps=eps))
+        self.register_buffer("_v", F.normalize(torch.randn(in_features), dim=0, eps=eps))
+
+    def normalised_weight(self) -> Tensor:
+        weight = self.weight
+        with torch.autocast(device_type=weight.device.type, enabled=False):
+            if self.training:
+                with torch.no_grad():
+                    u, v = self._u, self._v
+                    for _ in range(self.power_iterations):
+                        v = F.normalize(torch.mv(weight.t(), u), dim=0, eps=self.eps)
+                        u = F.normalize(torch.mv(weight, v), dim=0, eps=self.eps)
+                    self._u.copy_(u)
+                    self._v.copy_(v)
+            # Clones: the buffers are overwritten by the next forward, possibly before this one's backward.
+            sigma = torch.dot(self._u.clone(), torch.mv(weight, self._v.clone()))
+            return weight / sigma
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.linear(x, self.normalised_weight(), self.bias)
+
+
+class MLP(nn.Module):
+    """A fully connected network: ``hidden_layers`` layers of width ``hidden_dim``, activation, linear output."""
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        hidden_dim: int,
+        hidden_layers: int,
+        activation: Callable[[Tensor], Tensor],
+        hidden_init: Init,
+        output_init: Init | None,
+        spectral_norm: bool = False,
+        fp32_output: bool = True,
+    ):
+        super().__init__()
+        sizes = [in_dim] + [hidden_dim] * hidden_layers
+        self.hidden = nn.ModuleList(
+            _linear(sizes[i], sizes[i + 1], spectral_norm) for i in range(hidden_layers)
+        )
+        self.output = _linear(sizes[-1], out_dim, spectral_norm)
+        self.activation = activation
+        self.fp32_output = fp32_output
+        for layer in self.hidden:
+            hidden_init(layer.weight)
+            nn.init.zeros_(layer.bias)
+        if output_init is not None:
+            output_init(self.output.weight)
+        nn.init.zeros_(self.output.bias)
+
+    def features(self, x: Tensor) -> Tensor:
+        """The last hidden activation (before the output layer)."""
+        for layer in self.hidden:
+            x = self.activation(layer(x))
+        return x
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.output_layer(self.features(x))
+
+    def output_layer(self, h: Tensor) -> Tensor:
+        if not self.fp32_output:
+            return self.output(h)
+        with torch.autocast(device_type=h.device.type, enabled=False):
+            return self.output(h.float())
+
+
+def _linear(in_dim: int, out_dim: int, spectral_norm: bool) -> nn.Linear:
+    return SpectralLinear(in_dim, out_dim) if spectral_norm else nn.Linear(in_dim, out_dim)
+
+
+def tanh_normal_log_prob(
+    action: Tensor, mean: Tensor, log_std: Tensor, pre_tanh: Tensor | None = None
+) -> Tensor:
+    """log π(a) of a = tanh(u), u ~ N(mean, exp(log_std)), summed over the last axis.
+
+    With ``pre_tanh`` given (a reparameterised sample) u is used as is; without it u is recovered from the
+    action as ``½·log((1+ε+a)/(1+ε−a))`` (garage's TanhNormal, used by the authors' value estimate).
+    The Jacobian term is ``log(1 − a² + 1e-6)``.
+    """
+    if pre_tanh is None:
+        pre_tanh = 0.5 * torch.log((1.0 + TANH_EPS + action) / (1.0 + TANH_EPS - action))
+    z = (pre_tanh - mean) * torch.exp(-log_std)
+    return _tanh_log_prob_from_standard(z, log_std, action)
+
+
+def _tanh_log_prob_from_standard(z: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
+    normal = -0.5 * z.square() - log_std - _HALF_LOG_2PI
+    return (normal - torch.log(1.0 - action.square() + TANH_EPS)).sum(dim=-1)
+
+
+class TanhGaussianPolicy(nn.Module):
+    """π(a | [s, z]): shared tanh trunk, mean and log-std heads (one fused linear), TanhNormal output."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int):
+        super().__init__()
+        self.action_dim = action_dim
+        self.net = MLP(
+            in_dim,
+            2 * action_dim,
+            hidden_dim,
+            hidden_layers,
+            torch.tanh,
+            nn.init.xavier_uniform_,
+            output_init=None,
+        )
+        # The authors have two separate heads; initialise each half with its own fan (H → A) so the fused
+        # layer starts exactly as the two heads would (mean bias 0, log-std bias log(init_std = 1) = 0).
+        with torch.no_grad():
+            for half in self.net.output.weight.split(action_dim, dim=0):
+                xavier_normal_scaled(half)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """(mean, clamped log-std) of the pre-tanh Gaussian, fp32."""
+        out = self.net(x)
+        mean, log_std = out.split(self.action_dim, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Reparameterised (action, log π(action)) using the pre-tanh value."""
+        mean, log_std = self(x)
+        noise = torch.randn_like(mean)
+        action = torch.tanh(mean + noise * torch.exp(log_std))
+        # (u − μ)/σ is exactly the noise, so use it rather than re-deriving it with rounding error.
+        return action, _tanh_log_prob_from_standard(noise, log_std, action)
+
+    def mode(self, x: Tensor) -> Tensor:
+        return torch.tanh(self(x)[0])
+
+
+class TwinQ(nn.Module):
+    """Q1, Q2 ([s, z, a]) → scalar each; relu, xavier-normal weights."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int):
+        super().__init__()
+
+        def make() -> MLP:
+            return MLP(
+                in_dim + action_dim,
+                1,
+                hidden_dim,
+                hidden_layers,
+                torch.relu,
+                nn.init.xavier_normal_,
+                nn.init.xavier_normal_,
+            )
+
+        self.q1 = make()
+        self.q2 = make()
+
+    def forward(self, x: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        xa = torch.cat([x, action.to(x.dtype)], dim=-1)
+        return self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+
+
+class Encoder(nn.Module):
+    """φ(s): a Gaussian with a mean network and an independent std network (init std 1, min std 1e-6).
+
+    RSD, METRA and LSD only use :meth:`mean`; DIAYN uses the full Gaussian (:meth:`forward`).
+    """
+
+    MIN_LOG_STD = math.log(1e-6)
+
+    def __init__(
+        self, obs_dim: int, out_dim: int, hidden_dim: int, hidden_layers: int, spectral_norm: bool = False
+    ):
+        super().__init__()
+
+        def make() -> MLP:
+            return MLP(
+                obs_dim,
+                out_dim,
+                hidden_dim,
+                hidden_layers,
+                torch.relu,
+                nn.init.xavier_uniform_,
+                nn.init.xavier_uniform_,
+                spectral_norm=spectral_norm,
+            )
+
+        self.mean_net = make()
+        self.std_net = make()  # outputs log σ; output bias 0 = log(init_std 1)
+
+    def mean(self, obs: Tensor) -> Tensor:
+        """φ(s), fp32 (the output layer runs outside autocast)."""
+        return self.mean_net(obs)
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """(mean, log σ) with log σ ≥ log 1e-6, fp32."""
+        return self.mean_net(obs), self.std_net(obs).clamp(min=self.MIN_LOG_STD)
+
+    def set_power_iterations(self, n: int) -> None:
+        for module in self.modules():
+            if isinstance(module, SpectralLinear):
+                module.power_iterations = n
+
+
+def diagonal_normal_log_prob(x: Tensor, mean: Tensor, log_std: Tensor) -> Tensor:
+    """log N(x; mean, diag exp(log_std)²) summed over the last axis (fp32)."""
+    z = (x - mean) * torch.exp(-log_std)
+    return (-0.5 * z.square() - log_std - _HALF_LOG_2PI).sum(dim=-1)

@@ -1,0 +1,182 @@
+"""Soft actor-critic on skill-conditioned inputs ``[s, z]``, shared by every method (SPEC §6.2, §7.6).
+
+One :meth:`SAC.update` is, in the authors' order: critic (target with the ``(1 − done)`` mask, min of the
+target Qs, α detached, ½·MSE + ½·MSE under one optimiser) → actor (online Qs, reparameterised TanhNormal) →
+temperature (H̄ = −A/2 · ``target_entropy_coef``, using the actor step's log-probs) → Polyak update of the
+target Qs with τ. Every step is clipped at the effective global-norm clip (RSD: 3; baselines: off).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from rsd.batch import Batch
+from rsd.methods.base import adam, effective_grad_clip, finalize_metrics, gradient_step
+from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, tanh_normal_log_prob
+
+
+def estimate_value(
+    policy: TanhGaussianPolicy,
+    q: TwinQ,
+    log_alpha: Tensor,
+    s0: Tensor,
+    skills: Tensor,
+    n_samples: int,
+    precision: str,
+) -> Tensor:
+    """V(z) = mean over ``n_samples`` a ~ π(·|[s0,z]) of min(Q1,Q2)([s0,z],a) − α·log π(a|[s0,z]) (SPEC §7.6).
+
+    ``s0`` is ``[obs_dim]``, ``[1, obs_dim]`` or ``[B, obs_dim]``; ``skills`` ``[B, d]``; returns ``[B]``.
+    Actions are plain (non-reparameterised) samples and their log-prob is recomputed from the action, as in
+    the authors' ``EstimateValue`` (garage ``TanhNormal.sample`` + ``log_prob`` without the pre-tanh value).
+    """
+    n_skills = skills.shape[0]
+    s0 = s0.reshape(-1, s0.shape[-1])
+    if s0.shape[0] == 1:
+        s0 = s0.expand(n_skills, -1)
+    x = torch.cat([s0, skills.to(s0.dtype)], dim=-1)
+    with torch.no_grad(), autocast(precision, x.device):
+        mean, log_std = policy(x)
+        noise = torch.randn((n_samples, *mean.shape), device=mean.device, dtype=mean.dtype)
+        actions = torch.tanh(mean + noise * torch.exp(log_std))  # [n, B, A]
+        log_probs = tanh_normal_log_prob(actions, mean, log_std)  # [n, B]
+        q1, q2 = q(x.repeat(n_samples, 1), actions.reshape(n_samples * n_skills, -1))
+        values = torch.minimum(q1, q2) - log_alpha.exp() * log_probs.reshape(-1)
+        return values.view(n_samples, n_skills).mean(dim=0)
+
+
+class SACSnapshot:
+    """A frozen copy of π, Q1, Q2 and log α (no target Qs) for the previous-stage value V_last (SPEC §7.3)."""
+
+    def __init__(self, policy: TanhGaussianPolicy, q: TwinQ, log_alpha: Tensor, precision: str):
+        self.policy = copy.deepcopy(policy).requires_grad_(False)
+        self.q = copy.deepcopy(q).requires_grad_(False)
+        self.log_alpha = log_alpha.detach().clone()
+        self.precision = precision
+
+    def value(self, s0: Tensor, skills: Tensor, n_samples: int) -> Tensor:
+        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, self.precision)
+
+
+class SAC:
+    def __init__(self, cfg: Any, obs_dim: int, skill_dim: int, action_dim: int, device: torch.device | str):
+        self.cfg = cfg
+        self.device = torch.device(device)
+        in_dim = obs_dim + skill_dim
+        self.policy = TanhGaussianPolicy(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers).to(self.device)
+        self.q = TwinQ(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers).to(self.device)
+        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.alpha_init), device=self.device))
+        self.target_entropy = -action_dim / 2.0 * cfg.target_entropy_coef
+        self.gamma = float(cfg.gamma)
+        self.tau = float(cfg.tau)
+        self.grad_clip = effective_grad_clip(cfg)
+        self._q_params = list(self.q.parameters())
+        self._q_target_params = list(self.q_target.parameters())
+        self._pi_params = list(self.policy.parameters())
+        self.opt_q = adam(self._q_params, cfg.lr_q)
+        self.opt_pi = adam(self._pi_params, cfg.lr_policy)
+        self.opt_alpha = adam([self.log_alpha], cfg.lr_alpha)
+
+    def _autocast(self) -> Any:
+        return autocast(self.cfg.precision, self.device)
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
+        """Actions in [-1, 1] for ``[obs, skills]``: tanh(mean) if deterministic, else a sample."""
+        x = torch.cat([obs, skills.to(obs.dtype)], dim=-1)
+        with self._autocast():
+            return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
+
+    def update(self, batch: Batch, rewards: Tensor) -> dict[str, float]:
+        """One SAC iteration on ``batch`` with intrinsic ``rewards`` [B]; metrics as Python floats."""
+        x = torch.cat([batch.obs, batch.skills], dim=-1)
+        x_next = torch.cat([batch.next_obs, batch.skills], dim=-1)
+        alpha = self.log_alpha.detach().exp()
+
+        loss_q, q1 = self._critic_step(batch, rewards, x, x_next, alpha)
+        loss_pi, log_pi = self._actor_step(x, alpha)
+        loss_alpha = -(self.log_alpha * (log_pi.detach() + self.target_entropy)).mean()
+        gradient_step(self.opt_alpha, loss_alpha, [self.log_alpha], self.grad_clip)
+        self._polyak()
+        return finalize_metrics(
+            {"q": loss_q, "pi": loss_pi, "alpha": loss_alpha},
+            {
+                "alpha": self.log_alpha.detach().exp(),
+                "q_mean": q1.detach().mean(),
+                "log_pi": log_pi.detach().mean(),
+                "reward_mean": rewards.mean(),
+            },
+        )
+
+    def _critic_step(
+        self, batch: Batch, rewards: Tensor, x: Tensor, x_next: Tensor, alpha: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        with torch.no_grad():
+            with self._autocast():
+                next_actions, next_log_pi = self.policy.sample(x_next)
+                tq1, tq2 = self.q_target(x_next, next_actions)
+            soft_next = (torch.minimum(tq1, tq2) - alpha * next_log_pi) * self.gamma
+            target = rewards + soft_next * (1.0 - batch.dones)
+        with self._autocast():
+            q1, q2 = self.q(x, batch.actions)
+        loss_q = 0.5 * F.mse_loss(q1, target) + 0.5 * F.mse_loss(q2, target)
+        gradient_step(self.opt_q, loss_q, self._q_params, self.grad_clip)
+        return loss_q, q1
+
+    def _actor_step(self, x: Tensor, alpha: Tensor) -> tuple[Tensor, Tensor]:
+        # The actor needs ∂Q/∂a only: freezing the Q weights skips their weight-gradient GEMMs.
+        self.q.requires_grad_(False)
+        try:
+            with self._autocast():
+                actions, log_pi = self.policy.sample(x)
+                q1, q2 = self.q(x, actions)
+            loss_pi = (alpha * log_pi - torch.minimum(q1, q2)).mean()
+            gradient_step(self.opt_pi, loss_pi, self._pi_params, self.grad_clip)
+        finally:
+            self.q.requires_grad_(True)
+        return loss_pi, log_pi
+
+    @torch.no_grad()
+    def _polyak(self) -> None:
+        torch._foreach_mul_(self._q_target_params, 1.0 - self.tau)
+        torch._foreach_add_(self._q_target_params, self._q_params, alpha=self.tau)
+
+    @torch.no_grad()
+    def value(self, s0: Tensor, skills: Tensor, n_samples: int) -> Tensor:
+        """V(z) with the current π, Q1, Q2, α (SPEC §7.6), ``[B]``."""
+        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, self.cfg.precision)
+
+    def snapshot(self) -> SACSnapshot:
+        return SACSnapshot(self.policy, self.q, self.log_alpha, self.cfg.precision)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "policy": self.policy.state_dict(),
+            "q": self.q.state_dict(),
+            "q_target": self.q_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "opt_q": self.opt_q.state_dict(),
+            "opt_pi": self.opt_pi.state_dict(),
+            "opt_alpha": self.opt_alpha.state_dict(),
+        }
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        expected = {"policy", "q", "q_target", "log_alpha", "opt_q", "opt_pi", "opt_alpha"}
+        if set(d) != expected:
+            raise ValueError(f"SAC state keys {sorted(d)} do not match {sorted(expected)}")
+        self.policy.load_state_dict(d["policy"])
+        self.q.load_state_dict(d["q"])
+        self.q_target.load_state_dict(d["q_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(torch.as_tensor(d["log_alpha"]))
+        self.opt_q.load_state_dict(d["opt_q"])
+        self.opt_pi.load_state_dict(d["opt_pi"])
+        self.opt_alpha.load_state_dict(d["opt_alpha"])
