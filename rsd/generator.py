@@ -1,0 +1,703 @@
+"""RSD's regret-aware skill generator and its population P_z (SPEC §7).
+
+The authors' skill generator ("SZN") is an MLP fed a constant zero input, so only its two output
+biases ever learn (SPEC §7.1): it is exactly a pre-tanh mean ``mu`` (init 0) and a log-std ``rho``
+(init ``log gen_init_std``) with ``sigma = exp(clamp(rho, log gen_std_min, log gen_std_max))`` and
+the distribution ``q = TanhNormal``: ``z = tanh(mu + sigma * eps)``. This module holds those two
+vectors, trains them for ``gen_steps`` Adam steps at every stage boundary (SPEC §7.3) and draws
+each epoch's skills from the population mixture with greedy weights (SPEC §7.4).
+
+Decisions where the authors' code is silent or would crash (each one is also noted where it is
+implemented):
+
+* Greedy mixture weights: a ``max log N_j`` term over an empty final-state list is 0 (the authors'
+  code would raise; in their epoch flow neither list is empty when weights are computed).
+* Confidence with fewer stored final states N than chunks B: with ``0 < N < B`` every point is its
+  own chunk (the chunk-size-1 limit of the chunked max), ``conf_i = min(0, log q(x_i))``; with
+  ``N = 0`` the confidence term is dropped from the loss and reported as NaN. (The authors'
+  reshape crashes for ``N < B``; their first boundary has 96 points.)
+* ``kl_mode="mc"`` uses B window samples per generator step (the batch size of every other term).
+* ``explore_type="uniform"`` never has stage boundaries (the authors' uniform branch skips the
+  whole generator logic), so it never requests agent snapshots and stores no final states.
+* Every random draw (skills, generator noise, pop samples, MC-KL samples) comes from the
+  generator's own ``numpy.random.Generator``, so a run continues identically after
+  ``load_state_dict`` given the same regret values, on any device.
+* Info values that are not computed in an epoch (all ``gen_*``, ``regret_mean``, ``accepted``,
+  ``popped`` outside boundaries) are NaN so every epoch reports the same keys. Boundary values
+  come from the last generator step (computed before that step's update, like the authors'
+  per-step logs). ``population_entropy`` is the Monte-Carlo entropy of the *uniform* mixture
+  p(z | P_z) (the paper's definition), with a fixed seed so it is a deterministic function of the
+  population.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rsd._core import Population, SeenBuffer
+
+RegretFn = Callable[[Tensor], "Tensor | tuple[Tensor, Tensor]"]
+
+TANH_EPS = 1e-6  # garage TanhNormal.log_prob's epsilon (atanh and the Jacobian term)
+REGRET_STD_EPS = 1e-6  # R_hat = (R - mean) / (std + 1e-6), SPEC §7.3 step 4
+MC_KL_CLAMP = 1.0 - 1e-6  # window samples are clamped into the open cube q lives on (SPEC §15.5)
+SKILL_CLAMP = (-1.0, 1.0)  # skills are ψ-space targets in the cube (SPEC §7.4 step 3)
+ENTROPY_SAMPLES = 1000
+ENTROPY_SEED = 0
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+_SEED_BOUND = 2**63
+
+STATE_FORMAT = "rsd.SkillGenerator"
+STATE_VERSION = 1
+
+KL_MODES = ("authors", "mc")
+CONFIDENCE_MODES = ("chunked", "global")
+STAGE_RULES = ("authors", "fixed")
+EXPLORE_TYPES = ("generator", "uniform")
+
+INFO_KEYS = (
+    "stage_boundary",
+    "accepted",
+    "popped",
+    "gen_loss",
+    "gen_log_q",
+    "gen_entropy",
+    "gen_kl",
+    "gen_confidence",
+    "gen_value",
+    "regret_mean",
+    "population_size",
+    "population_entropy",
+)
+
+
+# ----------------------------------------------------------------------------------------------
+# Densities (pure functions of tensors; exposed for the tests and for diagnostics)
+# ----------------------------------------------------------------------------------------------
+
+
+def normal_log_prob(x: Tensor, mean: Tensor, std: Tensor) -> Tensor:
+    """Diagonal Normal log-density summed over the last axis (broadcasting)."""
+    return (-0.5 * ((x - mean) / std) ** 2 - torch.log(std) - _LOG_SQRT_2PI).sum(-1)
+
+
+def tanh_inverse_and_log_jacobian(x: Tensor, eps: float = TANH_EPS) -> tuple[Tensor, Tensor]:
+    """``(u, J)`` for garage's TanhNormal log-prob of data ``x [..., d]``: ``log q = log N(u) - J``.
+
+    ``u = atanh(x)`` as garage computes it, ``0.5 log((1 + eps + x) / (1 + eps - x))``, and
+    ``J = Σ log(clip(1 - x², 0, 1) + eps)``. ``x`` is clipped to [-1, 1] first so both stay finite
+    (ψ = tanh(·) can round to ±1 in float32). Neither depends on the generator's parameters, so
+    they can be computed once per stage for the stored final states.
+    """
+    x = x.clamp(-1.0, 1.0)
+    u = 0.5 * torch.log((1.0 + eps + x) / (1.0 + eps - x))
+    log_jacobian = torch.log((1.0 - x * x).clamp(0.0, 1.0) + eps).sum(-1)
+    return u, log_jacobian
+
+
+def tanh_normal_log_prob(x: Tensor, mu: Tensor, sigma: Tensor, eps: float = TANH_EPS) -> Tensor:
+    """log TanhNormal(mu, sigma) at data ``x`` via atanh, SPEC §2 policy row (garage formula)."""
+    u, log_jacobian = tanh_inverse_and_log_jacobian(x, eps)
+    return normal_log_prob(u, mu, sigma) - log_jacobian
+
+
+def mixture_log_prob(z: Tensor, means: Tensor, stds: Tensor) -> Tensor:
+    """log p_win(z) of the uniform mixture of Normal(means[j], stds[j]) components, ``[N]``.
+
+    ``z [N, d]``, ``means/stds [K, d]``; differentiable in ``z`` (the authors' MixtureSameFamily
+    with uniform Categorical probs, SPEC §7.2).
+    """
+    component = normal_log_prob(z[:, None, :], means[None, :, :], stds[None, :, :])
+    return torch.logsumexp(component, dim=1) - math.log(means.shape[0])
+
+
+def kl_surrogate(z: Tensor, log_q: Tensor, means: Tensor, stds: Tensor) -> Tensor:
+    """The authors' per-sample "KL" term ``p_win(z) (log p_win(z) - log q(z))``, ``[N]`` (SPEC §7.3).
+
+    Not a KL estimator (SPEC §15.5) but what the code optimises; ``log_q`` is q at ``z.detach()``.
+    """
+    log_p = mixture_log_prob(z, means, stds)
+    return torch.exp(log_p) * (log_p - log_q)
+
+
+def confidence_terms(log_q_points: Tensor, chunks: int, mode: str) -> Tensor:
+    """``conf_i = min(0, max_{x ∈ chunk i} log q(x))`` for the stored final states (SPEC §7.3).
+
+    ``mode="chunked"``: the authors' reshape/re-view — the first ``(N // chunks) * chunks`` points
+    in insertion order split into ``chunks`` contiguous chunks, one value per chunk. If
+    ``0 < N < chunks`` each point is its own chunk (our fallback; the authors' code crashes).
+    ``mode="global"``: one max over all N points (the paper's d_φ). Empty input gives an empty
+    result (the caller drops the term). The gradient flows through log q at the maximising points.
+    """
+    n = log_q_points.shape[0]
+    if n == 0:
+        return log_q_points.new_zeros(0)
+    if mode == "global":
+        return log_q_points.max().clamp(max=0.0).reshape(1)
+    if n < chunks:
+        return log_q_points.clamp(max=0.0)
+    usable = (n // chunks) * chunks
+    per_chunk = log_q_points[:usable].view(chunks, usable // chunks)
+    return per_chunk.max(dim=1).values.clamp(max=0.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Configuration
+# ----------------------------------------------------------------------------------------------
+
+
+def _cfg_value(cfg: Any, name: str) -> Any:
+    if not hasattr(cfg, name):
+        raise ValueError(f"cfg has no attribute {name!r} (needed by SkillGenerator)")
+    return getattr(cfg, name)
+
+
+def _int_field(cfg: Any, name: str, minimum: int) -> int:
+    value = _cfg_value(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"cfg.{name} must be an int >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"cfg.{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def _float_field(cfg: Any, name: str, *, minimum: float, strict: bool) -> float:
+    value = _cfg_value(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"cfg.{name} must be a number, got {value!r}")
+    value = float(value)
+    bad = value <= minimum if strict else value < minimum
+    if not math.isfinite(value) or bad:
+        relation = ">" if strict else ">="
+        raise ValueError(f"cfg.{name} must be finite and {relation} {minimum}, got {value}")
+    return value
+
+
+def _choice_field(cfg: Any, name: str, choices: tuple[str, ...]) -> str:
+    value = _cfg_value(cfg, name)
+    if value not in choices:
+        raise ValueError(f"cfg.{name} must be one of {choices}, got {value!r}")
+    return str(value)
+
+
+@dataclass(frozen=True)
+class GeneratorSettings:
+    """The validated subset of the training config the generator reads (names as in TrainConfig)."""
+
+    batch: int  # trajectories_per_epoch (B): skills per epoch, generator samples per step, chunks
+    gen_lr: float
+    gen_steps: int
+    gen_init_std: float
+    gen_std_min: float
+    gen_std_max: float
+    gen_grad_clip: float  # 0 disables clipping
+    gen_kl_weight: float
+    gen_conf_weight: float
+    population_size: int
+    stage_repeat: int
+    dedup_threshold: float
+    min_weight_factor: float
+    kl_mode: str
+    confidence_mode: str
+    stage_rule: str
+    fixed_stage_epochs: int
+    explore_type: str
+
+    @classmethod
+    def from_cfg(cls, cfg: Any) -> GeneratorSettings:
+        """Read and validate; ValueError naming the field for anything out of range."""
+        settings = cls(
+            # R_hat divides by the batch std, which needs at least two samples.
+            batch=_int_field(cfg, "trajectories_per_epoch", 2),
+            gen_lr=_float_field(cfg, "gen_lr", minimum=0.0, strict=True),
+            gen_steps=_int_field(cfg, "gen_steps", 0),
+            gen_init_std=_float_field(cfg, "gen_init_std", minimum=0.0, strict=True),
+            gen_std_min=_float_field(cfg, "gen_std_min", minimum=0.0, strict=True),
+            gen_std_max=_float_field(cfg, "gen_std_max", minimum=0.0, strict=True),
+            gen_grad_clip=_float_field(cfg, "gen_grad_clip", minimum=0.0, strict=False),
+            gen_kl_weight=_float_field(cfg, "gen_kl_weight", minimum=0.0, strict=False),
+            gen_conf_weight=_float_field(cfg, "gen_conf_weight", minimum=0.0, strict=False),
+            # A window of one would be emptied by the pop, leaving no p_win to train against.
+            population_size=_int_field(cfg, "population_size", 2),
+            stage_repeat=_int_field(cfg, "stage_repeat", 1),
+            dedup_threshold=_float_field(cfg, "dedup_threshold", minimum=0.0, strict=False),
+            min_weight_factor=_float_field(cfg, "min_weight_factor", minimum=0.0, strict=False),
+            kl_mode=_choice_field(cfg, "kl_mode", KL_MODES),
+            confidence_mode=_choice_field(cfg, "confidence_mode", CONFIDENCE_MODES),
+            stage_rule=_choice_field(cfg, "stage_rule", STAGE_RULES),
+            fixed_stage_epochs=_int_field(cfg, "fixed_stage_epochs", 1),
+            explore_type=_choice_field(cfg, "explore_type", EXPLORE_TYPES),
+        )
+        if settings.gen_std_min > settings.gen_std_max:
+            raise ValueError(
+                f"cfg.gen_std_min ({settings.gen_std_min}) must be <= cfg.gen_std_max "
+                f"({settings.gen_std_max})"
+            )
+        if not settings.gen_std_min <= settings.gen_init_std <= settings.gen_std_max:
+            raise ValueError(
+                f"cfg.gen_init_std ({settings.gen_init_std}) must lie in [gen_std_min, gen_std_max]"
+                f" = [{settings.gen_std_min}, {settings.gen_std_max}]"
+            )
+        # The floor min_weight_factor / population_size on every weight must leave a distribution.
+        if settings.min_weight_factor > 1.0:
+            raise ValueError(f"cfg.min_weight_factor must be <= 1, got {settings.min_weight_factor}")
+        return settings
+
+
+# ----------------------------------------------------------------------------------------------
+# The generator
+# ----------------------------------------------------------------------------------------------
+
+
+def _nan_info() -> dict[str, float]:
+    info = dict.fromkeys(INFO_KEYS, math.nan)
+    info["stage_boundary"] = 0.0
+    return info
+
+
+def _as_points(points: Any, dim: int, name: str) -> np.ndarray:
+    if isinstance(points, Tensor):
+        points = points.detach().cpu().numpy()
+    array = np.asarray(points, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != dim:
+        raise ValueError(f"{name} must have shape [N, {dim}], got {array.shape}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name} must be finite")
+    return np.ascontiguousarray(array)
+
+
+@dataclass
+class _StepStats:
+    loss: float
+    log_q: float
+    entropy: float
+    kl: float
+    confidence: float
+    value: float
+    regret: float
+
+
+class SkillGenerator:
+    """RSD's skill generator q_θ = TanhNormal(mu, sigma) plus the population window P_z.
+
+    Once per epoch, before rollouts, the trainer calls :meth:`select_skills`; after rollouts it
+    passes the ψ of each path's last observation to :meth:`record_final_states`. When the returned
+    info has ``stage_boundary == 1.0`` the trainer snapshots its agent (π, Q1, Q2, log α) as the
+    "previous-stage" agent for the regret V_current − V_last (SPEC §7.3 step 6).
+    """
+
+    def __init__(self, cfg: Any, skill_dim: int, seed: int, device: torch.device | str) -> None:
+        if isinstance(skill_dim, bool) or not isinstance(skill_dim, (int, np.integer)) or skill_dim < 1:
+            raise ValueError(f"skill_dim must be an int >= 1, got {skill_dim!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+        self.settings = GeneratorSettings.from_cfg(cfg)
+        self.skill_dim = int(skill_dim)
+        self.device = torch.device(device)
+        self._rng = np.random.default_rng(int(seed))
+        self._log_std_min = math.log(self.settings.gen_std_min)
+        self._log_std_max = math.log(self.settings.gen_std_max)
+
+        self._mu = torch.zeros(self.skill_dim, dtype=torch.float32, device=self.device, requires_grad=True)
+        self._rho = torch.full(
+            (self.skill_dim,),
+            math.log(self.settings.gen_init_std),
+            dtype=torch.float32,
+            device=self.device,
+            requires_grad=True,
+        )
+        self._optimizer = self._new_optimizer()
+
+        s = self.settings
+        self._population = Population(self.skill_dim, s.population_size, s.dedup_threshold, s.min_weight_factor)
+        # id -> (pre-tanh mean, std) of each member's own TanhNormal generator, used by the pop.
+        self._generators: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        initial_sigma = self._sigma().detach().cpu().double().numpy()
+        self._add_member(np.zeros(self.skill_dim), initial_sigma)
+
+        self._new_trial = SeenBuffer(self.skill_dim)
+        self._last_trial = SeenBuffer(self.skill_dim)
+        self._stage_states: list[np.ndarray] = []  # SfReprBuffer: final ψ's of the current stage
+        self._stage_epoch = 0  # n (NumSampleTimes): ready epochs since the last boundary
+        self._num_boundaries = 0
+
+    # ---- read-only views ------------------------------------------------------------------
+
+    @property
+    def stage_epoch(self) -> int:
+        """Ready epochs since the last stage boundary (the authors' NumSampleTimes)."""
+        return self._stage_epoch
+
+    @property
+    def stage_length(self) -> int:
+        """Epochs per stage under the current rule: stage_repeat·|P_z| or fixed_stage_epochs."""
+        if self.settings.stage_rule == "fixed":
+            return self.settings.fixed_stage_epochs
+        return self.settings.stage_repeat * len(self._population)
+
+    @property
+    def num_boundaries(self) -> int:
+        """Stage boundaries (generator trainings) so far."""
+        return self._num_boundaries
+
+    def generator_params(self) -> tuple[Tensor, Tensor]:
+        """Detached copies of the current generator's pre-tanh mean and (clamped) std."""
+        return self._mu.detach().clone(), self._sigma().detach().clone()
+
+    def population_members(self) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(id, pre-tanh mean, mean = tanh(pre-tanh mean), std)`` per member, in row order."""
+        means, stds = self._population.means(), self._population.stds()
+        return [
+            (int(i), self._generators[int(i)][0].copy(), means[row], stds[row])
+            for row, i in enumerate(self._population.ids())
+        ]
+
+    def population_weights(self) -> np.ndarray:
+        """The mixture weights the last skills were drawn with (aligned with population_members)."""
+        return self._population.weights()
+
+    # ---- the epoch hooks ------------------------------------------------------------------
+
+    def select_skills(self, buffer_ready: bool, regret: RegretFn | None) -> tuple[np.ndarray, dict[str, float]]:
+        """This epoch's B skills, float32 ``[B, d]``, and the info dict (SPEC §7.7).
+
+        ``regret(z [B, d]) -> R [B]`` (or ``(R, V)``, then ``gen_value`` = mean V) is only called at
+        stage boundaries; it must not need gradients.
+        """
+        info = _nan_info()
+        s = self.settings
+        if not buffer_ready:
+            skills = self._unit_skills()
+        elif s.explore_type == "uniform":
+            skills = self._rng.uniform(-1.0, 1.0, (s.batch, self.skill_dim)).astype(np.float32)
+        else:
+            # `>=` rather than the authors' `==`: identical in every reachable state, and it can't
+            # skip a boundary forever if the counter were ever past the target.
+            if self._stage_epoch >= self.stage_length:
+                if regret is None:
+                    raise ValueError("select_skills needs a regret function at a stage boundary")
+                info.update(self._stage_boundary(regret))
+            info["population_entropy"] = self._uniform_population_entropy()
+            skills = self._sample_population()
+            self._stage_epoch += 1
+            if not self._stage_states:  # a boundary just cleared it (SPEC §7.4 step 4)
+                self._last_trial.clear()
+        info["population_size"] = float(len(self._population))
+        if math.isnan(info["population_entropy"]):
+            info["population_entropy"] = self._uniform_population_entropy()
+        return skills, info
+
+    def record_final_states(self, psi_final: np.ndarray) -> None:
+        """ψ of each path's last observation, ``[B, d]``, after this epoch's rollouts (SPEC §7.5).
+
+        last_trial ← last_trial ∪ new_trial; new_trial ← psi_final; psi_final is appended to the
+        stage's final-state buffer. With ``explore_type="uniform"`` nothing reads these, so
+        nothing is stored.
+        """
+        points = _as_points(psi_final, self.skill_dim, "psi_final")
+        if self.settings.explore_type == "uniform":
+            return
+        if len(self._new_trial):
+            self._last_trial.extend(self._new_trial.points())
+        self._new_trial.clear()
+        self._new_trial.extend(points)
+        self._stage_states.append(points)
+
+    # ---- generator ------------------------------------------------------------------------
+
+    def _sigma(self) -> Tensor:
+        # torch.clamp has zero gradient outside the range, like garage's std clamp (SPEC §7.1).
+        return torch.exp(torch.clamp(self._rho, self._log_std_min, self._log_std_max))
+
+    def _new_optimizer(self) -> torch.optim.Adam:
+        return torch.optim.Adam([self._mu, self._rho], lr=self.settings.gen_lr)
+
+    def _reset_generator(self) -> None:
+        """Back to the untrained generator (μ=0, σ=gen_init_std) with a fresh Adam (SPEC §7.1)."""
+        with torch.no_grad():
+            self._mu.zero_()
+            self._rho.fill_(math.log(self.settings.gen_init_std))
+        self._mu.grad = None
+        self._rho.grad = None
+        self._optimizer = self._new_optimizer()
+
+    def _noise(self, rows: int) -> Tensor:
+        eps = self._rng.standard_normal((rows, self.skill_dim))
+        return torch.as_tensor(eps, dtype=torch.float32, device=self.device)
+
+    def _call_regret(self, regret: RegretFn, z: Tensor) -> tuple[Tensor, Tensor | None]:
+        with torch.no_grad():
+            out = regret(z)
+        value = None
+        if isinstance(out, (tuple, list)):
+            out, value = out[0], out[1]
+            value = torch.as_tensor(value).detach().to(device=self.device, dtype=torch.float32).reshape(-1)
+        r = torch.as_tensor(out).detach().to(device=self.device, dtype=torch.float32).reshape(-1)
+        if r.numel() != z.shape[0]:
+            raise ValueError(f"regret(z) must return {z.shape[0]} values for z of shape {tuple(z.shape)}, got {r.numel()}")
+        if not bool(torch.isfinite(r).all()):
+            raise ValueError("regret(z) returned non-finite values")
+        return r, value
+
+    # ---- population -----------------------------------------------------------------------
+
+    def _add_member(self, mu: np.ndarray, sigma: np.ndarray) -> int | None:
+        """Insert TanhNormal(mu, sigma)'s component Normal(tanh mu, sigma); None if a duplicate."""
+        mu = np.asarray(mu, dtype=np.float64)
+        sigma = np.asarray(sigma, dtype=np.float64)
+        new_id = self._population.add(np.tanh(mu), sigma)
+        if new_id is not None:
+            self._generators[int(new_id)] = (mu.copy(), sigma.copy())
+        return new_id
+
+    def _window_tensors(self) -> tuple[Tensor, Tensor]:
+        means = torch.as_tensor(self._population.means(), dtype=torch.float32, device=self.device)
+        stds = torch.as_tensor(self._population.stds(), dtype=torch.float32, device=self.device)
+        return means, stds
+
+    def _uniform_population_entropy(self) -> float:
+        self._population.set_weights(np.ones(len(self._population)))
+        return float(self._population.entropy(ENTROPY_SAMPLES, ENTROPY_SEED))
+
+    def _greedy_scores(self) -> np.ndarray:
+        """w_j = max_{new_trial} log N_j − max_{last_trial} log N_j; an empty list's term is 0."""
+        means, stds = self._population.means(), self._population.stds()
+
+        def best(buffer: SeenBuffer) -> np.ndarray:
+            if len(buffer) == 0:
+                return np.zeros(len(means))
+            return buffer.max_log_prob(means, stds)
+
+        return best(self._new_trial) - best(self._last_trial)
+
+    def _sample_population(self) -> np.ndarray:
+        self._population.set_weights_from_scores(self._greedy_scores())
+        seed = int(self._rng.integers(0, _SEED_BOUND))
+        return self._population.sample(self.settings.batch, seed, SKILL_CLAMP).astype(np.float32)
+
+    def _unit_skills(self) -> np.ndarray:
+        g = self._rng.standard_normal((self.settings.batch, self.skill_dim))
+        norms = np.maximum(np.linalg.norm(g, axis=1, keepdims=True), np.finfo(np.float64).tiny)
+        return (g / norms).astype(np.float32)
+
+    def _pop_lowest_regret(self, regret: RegretFn) -> None:
+        """Remove the member whose own TanhNormal generator has the lowest mean regret (B samples)."""
+        scores = []
+        for member_id in self._population.ids():
+            mu, sigma = self._generators[int(member_id)]
+            mu_t = torch.as_tensor(mu, dtype=torch.float32, device=self.device)
+            sigma_t = torch.as_tensor(sigma, dtype=torch.float32, device=self.device)
+            z = torch.tanh(mu_t + sigma_t * self._noise(self.settings.batch))
+            r, _ = self._call_regret(regret, z)
+            scores.append(float(r.mean()))
+        removed = self._population.remove_lowest(np.asarray(scores))
+        del self._generators[int(removed)]
+
+    # ---- stage boundary -------------------------------------------------------------------
+
+    def _stage_boundary(self, regret: RegretFn) -> dict[str, float]:
+        """SPEC §7.3 steps 1-5 and 7 (step 6, the agent snapshot, is the trainer's)."""
+        s = self.settings
+        self._stage_epoch = 0
+        self._reset_generator()
+        popped = 0.0
+        if len(self._population) >= s.population_size:
+            self._pop_lowest_regret(regret)
+            popped = 1.0
+        means, stds = self._window_tensors()
+        conf_u, conf_log_jacobian = self._confidence_points()
+
+        stats = None
+        with torch.enable_grad(), torch.autocast(device_type=self.device.type, enabled=False):
+            for step in range(s.gen_steps):
+                last = step == s.gen_steps - 1
+                stats = self._generator_step(regret, means, stds, conf_u, conf_log_jacobian, last)
+
+        mu = self._mu.detach().cpu().double().numpy()
+        sigma = self._sigma().detach().cpu().double().numpy()
+        accepted = self._add_member(mu, sigma) is not None
+        self._stage_states.clear()
+        self._num_boundaries += 1
+
+        info = {"stage_boundary": 1.0, "popped": popped, "accepted": float(accepted)}
+        if stats is not None:
+            info.update(
+                gen_loss=stats.loss,
+                gen_log_q=stats.log_q,
+                gen_entropy=stats.entropy,
+                gen_kl=stats.kl,
+                gen_confidence=stats.confidence,
+                gen_value=stats.value,
+                regret_mean=stats.regret,
+            )
+        return info
+
+    def _confidence_points(self) -> tuple[Tensor, Tensor]:
+        """atanh and Jacobian of the previous stage's final states (fixed during the 100 steps)."""
+        if self._stage_states:
+            points = np.concatenate(self._stage_states, axis=0)
+        else:
+            points = np.zeros((0, self.skill_dim))
+        x = torch.as_tensor(points, dtype=torch.float32, device=self.device)
+        return tanh_inverse_and_log_jacobian(x)
+
+    def _generator_step(
+        self,
+        regret: RegretFn,
+        means: Tensor,
+        stds: Tensor,
+        conf_u: Tensor,
+        conf_log_jacobian: Tensor,
+        keep_stats: bool,
+    ) -> _StepStats | None:
+        """One Adam step on loss = mean(−log q·R̂ − w2·kl) − w3·mean(conf) (SPEC §7.3 step 4)."""
+        s = self.settings
+        mu, sigma = self._mu, self._sigma()
+        z = torch.tanh(mu + sigma * self._noise(s.batch))  # reparameterised: gradient into μ, σ
+        z_data = z.detach()
+        log_q = tanh_normal_log_prob(z_data, mu, sigma)  # q at stopgrad(z), gradient into θ only
+        r, value = self._call_regret(regret, z_data)
+        r_hat = (r - r.mean()) / (r.std() + REGRET_STD_EPS)
+
+        if s.kl_mode == "authors":
+            kl = kl_surrogate(z, log_q, means, stds)
+            kl_mean = kl.mean()
+            policy_loss = (-log_q * r_hat - s.gen_kl_weight * kl).mean()
+        else:
+            window_samples = self._window_samples(means, stds)
+            kl_mean = (mixture_log_prob(window_samples, means, stds) - tanh_normal_log_prob(window_samples, mu, sigma)).mean()
+            policy_loss = (-log_q * r_hat).mean() - s.gen_kl_weight * kl_mean
+
+        log_q_points = normal_log_prob(conf_u, mu, sigma) - conf_log_jacobian
+        conf = confidence_terms(log_q_points, s.batch, s.confidence_mode)
+        conf_mean = conf.mean() if conf.numel() else None
+        loss = policy_loss if conf_mean is None else policy_loss - s.gen_conf_weight * conf_mean
+
+        self._optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if s.gen_grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_([self._mu, self._rho], s.gen_grad_clip)
+        self._optimizer.step()
+
+        if not keep_stats:
+            return None
+        entropy = (0.5 + _LOG_SQRT_2PI + torch.log(sigma.detach())).sum()
+        return _StepStats(
+            loss=float(loss.detach()),
+            log_q=float(log_q.detach().mean()),
+            entropy=float(entropy),
+            kl=float(kl_mean.detach()),
+            confidence=math.nan if conf_mean is None else float(conf_mean.detach()),
+            value=math.nan if value is None else float(value.mean()),
+            regret=float(r.mean()),
+        )
+
+    def _window_samples(self, means: Tensor, stds: Tensor) -> Tensor:
+        """B samples of the uniform window mixture, clamped into q's open support (SPEC §15.5)."""
+        k = means.shape[0]
+        rows = torch.as_tensor(self._rng.integers(0, k, self.settings.batch), device=self.device)
+        samples = means[rows] + stds[rows] * self._noise(self.settings.batch)
+        return samples.clamp(-MC_KL_CLAMP, MC_KL_CLAMP)
+
+    # ---- state ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: plain Python values and CPU tensors only
+        (loadable with ``torch.load(weights_only=True)``)."""
+        optimizer_state = copy.deepcopy(self._optimizer.state_dict())
+        for param_state in optimizer_state["state"].values():
+            for key, value in param_state.items():
+                if isinstance(value, Tensor):
+                    param_state[key] = value.detach().cpu()
+        stage_states = (
+            np.concatenate(self._stage_states, axis=0) if self._stage_states else np.zeros((0, self.skill_dim))
+        )
+        return {
+            "format": STATE_FORMAT,
+            "version": STATE_VERSION,
+            "skill_dim": self.skill_dim,
+            "population": self._population.to_dict(),
+            "generators": [
+                {"id": member_id, "mu": mu.tolist(), "sigma": sigma.tolist()}
+                for member_id, (mu, sigma) in self._generators.items()
+            ],
+            "mu": self._mu.detach().cpu().clone(),
+            "rho": self._rho.detach().cpu().clone(),
+            "optimizer": optimizer_state,
+            "stage_epoch": self._stage_epoch,
+            "num_boundaries": self._num_boundaries,
+            "new_trial": torch.from_numpy(self._new_trial.points()),
+            "last_trial": torch.from_numpy(self._last_trial.points()),
+            "stage_states": torch.from_numpy(stage_states),
+            "rng": self._rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`state_dict`; ValueError (naming the key) if it doesn't fit this config."""
+        try:
+            self._load_state(state)
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"bad SkillGenerator state: {err!r}") from err
+
+    def _load_state(self, state: dict[str, Any]) -> None:
+        if state.get("format") != STATE_FORMAT or state.get("version") != STATE_VERSION:
+            raise ValueError(
+                f"not a {STATE_FORMAT} v{STATE_VERSION} state (format={state.get('format')!r}, "
+                f"version={state.get('version')!r})"
+            )
+        d = self.skill_dim
+        if state["skill_dim"] != d:
+            raise ValueError(f"state skill_dim {state['skill_dim']} != {d}")
+        population = Population.from_dict(state["population"])
+        s = self.settings
+        expected = (d, s.population_size, s.dedup_threshold, s.min_weight_factor)
+        found = (population.dim, population.max_size, population.dedup_threshold, population.min_weight_factor)
+        if found != expected:
+            raise ValueError(f"state population (dim, max_size, dedup, min_weight) {found} != config {expected}")
+        generators = {
+            int(g["id"]): (np.asarray(g["mu"], dtype=np.float64), np.asarray(g["sigma"], dtype=np.float64))
+            for g in state["generators"]
+        }
+        if sorted(generators) != sorted(int(i) for i in population.ids()):
+            raise ValueError("state 'generators' ids do not match the population ids")
+        mu, rho = torch.as_tensor(state["mu"]), torch.as_tensor(state["rho"])
+        if mu.shape != (d,) or rho.shape != (d,):
+            raise ValueError(f"state 'mu'/'rho' must have shape ({d},)")
+        trials = {}
+        for key in ("new_trial", "last_trial", "stage_states"):
+            trials[key] = _as_points(state[key], d, f"state[{key!r}]")
+        stage_epoch, num_boundaries = int(state["stage_epoch"]), int(state["num_boundaries"])
+        if stage_epoch < 0 or num_boundaries < 0:
+            raise ValueError("state 'stage_epoch'/'num_boundaries' must be >= 0")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state["rng"]
+        except (ValueError, TypeError, KeyError) as err:
+            raise ValueError(f"bad state 'rng': {err}") from err
+
+        # Everything validated: commit.
+        with torch.no_grad():
+            self._mu.copy_(mu.to(self._mu))
+            self._rho.copy_(rho.to(self._rho))
+        self._mu.grad = None
+        self._rho.grad = None
+        self._optimizer = self._new_optimizer()
+        self._optimizer.load_state_dict(state["optimizer"])
+        self._population = population
+        self._generators = generators
+        self._new_trial = SeenBuffer(d)
+        self._new_trial.extend(trials["new_trial"])
+        self._last_trial = SeenBuffer(d)
+        self._last_trial.extend(trials["last_trial"])
+        self._stage_states = [trials["stage_states"]] if len(trials["stage_states"]) else []
+        self._stage_epoch = stage_epoch
+        self._num_boundaries = num_boundaries
+        self._rng = rng
