@@ -1,0 +1,508 @@
+"""Training configuration: one flat dataclass, three presets, validation and ``key=value`` overrides.
+
+Every field carries its documentation in ``dataclasses.field(metadata={"doc": ...})`` (collected in
+:data:`FIELD_DOCS`), so ``rsd train --help`` and ``rsd config show`` print the same text as this file.
+SPEC references (``§n``) point at ``SPEC.md``, the description of what the authors' code does.
+
+Typical use::
+
+    cfg = make_config("cpu", "rsd", "pointmaze-large", seed=1)
+    cfg = apply_overrides(cfg, ["batch_size=512", "kl_mode=mc"])
+    cfg = resolve(cfg)          # fill the "auto" values (skill_dim, grad_clip_norm, dual_lambda_init)
+    validate(cfg)               # ConfigError with a readable message on any bad value
+
+A bare ``TrainConfig()`` carries the authors' sizes (hidden 1024, batch 1024, buffer 3e6) even though its
+``preset`` label says ``cpu``; always build configurations with :func:`make_config`, which applies the preset.
+The three run-length fields without a value in the design (``total_env_steps``, ``checkpoint_every``,
+``eval_every``) default to the ``cpu`` preset's values, matching the default label.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import typing
+from dataclasses import dataclass
+from typing import Any
+
+METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
+PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
+
+# Until `rsd.envs` is importable on every branch (it lands on main with the envs work), validation
+# falls back to this list; the names are the ones `rsd.envs.ENV_NAMES` defines.
+FALLBACK_ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
+
+#: Fields that may change between a run and its resumption; every other field enters :func:`config_hash`.
+RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(
+    {"total_env_steps", "out", "device", "tensorboard", "checkpoint_every", "eval_every", "torch_threads"}
+)
+
+#: One epoch of the cpu preset on pointmaze at 2×256 / batch 256 costs about 2.5 s on the 2-core
+#: machine (CPU-PERF.md: 2.6 s at G=150), so 240 epochs × 4 800 steps ≈ 10 minutes.
+CPU_TOTAL_ENV_STEPS = 240 * 16 * 300
+#: SPEC §3: 20 000 epochs × 16 paths × 300 steps.
+AUTHORS_TOTAL_ENV_STEPS = 20_000 * 16 * 300
+
+
+class ConfigError(ValueError):
+    """A configuration value, preset, override or flag is invalid; the message says which and why."""
+
+
+def _f(default: Any, doc: str, group: str) -> Any:
+    return dataclasses.field(default=default, metadata={"doc": doc, "group": group})
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a training run (names are the contract read by the trainer, methods and generator)."""
+
+    # --- run ---
+    env: str = _f("pointmaze-large", "environment name (rsd.envs.ENV_NAMES; SPEC §1, §12)", "run")
+    method: str = _f("rsd", "algorithm: rsd | metra | lsd | diayn | dads (SPEC §3-§7, §9)", "run")
+    preset: str = _f("cpu", "preset the other defaults came from: authors | paper | cpu (SPEC §10, §14)", "run")
+    seed: int = _f(0, "random seed for torch, numpy, the envs and the replay buffer", "run")
+    device: str = _f("cpu", "torch device: cpu | cuda | cuda:N", "run")
+    precision: str = _f(
+        "fp32", "fp32 | bf16 (autocast around forward passes; φ's output layer and losses stay fp32)", "run"
+    )
+    out: str = _f("runs", "folder under which the run folder {env}__{method}__{seed}__{time} is created", "run")
+    total_env_steps: int = _f(
+        CPU_TOTAL_ENV_STEPS, "length of the run in environment steps (--steps; SPEC §3: authors 9.6e7)", "run"
+    )
+    tensorboard: bool = _f(False, "also write TensorBoard event files (needs the tensorboard package)", "run")
+    checkpoint_every: int = _f(20, "epochs between checkpoints (the last 3 are kept)", "run")
+    eval_every: int = _f(50, "epochs between evaluations (CoverCoords etc., SPEC §8.1: 500); 0 = off", "run")
+    torch_threads: int = _f(0, "torch.set_num_threads value; 0 = torch's default", "run")
+
+    # --- rollouts ---
+    max_path_length: int = _f(300, "T: steps per trajectory, every path exactly T long (SPEC §3)", "rollouts")
+    trajectories_per_epoch: int = _f(16, "B: trajectories collected per epoch, one skill each (SPEC §3)", "rollouts")
+
+    # --- updates ---
+    grad_steps_per_epoch: int = _f(150, "gradient iterations per epoch (SPEC §3, trans_optimization_epochs)", "updates")
+    batch_size: int = _f(1024, "minibatch transitions, uniform with replacement (SPEC §3)", "updates")
+    buffer_size: int = _f(3_000_000, "replay capacity in transitions, FIFO (SPEC §3, §15.1: r2/paper 3e6)", "updates")
+    min_buffer_size: int = _f(10_000, "transitions stored before updates and the generator start (SPEC §3)", "updates")
+    hidden_dim: int = _f(1024, "width of every hidden layer of π, Q, φ (SPEC §2)", "updates")
+    hidden_layers: int = _f(2, "hidden layers of every MLP (SPEC §2)", "updates")
+    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 otherwise; SPEC §10, §15.2)", "updates")
+    lr_policy: float = _f(1e-4, "Adam lr of the policy π (SPEC §2)", "updates")
+    lr_q: float = _f(1e-4, "Adam lr of the twin Q (SPEC §2)", "updates")
+    lr_alpha: float = _f(1e-4, "Adam lr of log α (SPEC §2, §6.2)", "updates")
+    lr_phi: float = _f(1e-3, "Adam lr of the encoder φ (SPEC §2, §15.1: r2/paper 1e-3)", "updates")
+    lr_dual: float = _f(1e-4, "Adam lr of log λ (SPEC §5.1)", "updates")
+    gamma: float = _f(0.99, "discount γ (SPEC §6.2)", "updates")
+    tau: float = _f(0.005, "Polyak rate of the target Qs (SPEC §6.2)", "updates")
+    alpha_init: float = _f(0.01, "initial SAC temperature α₀ (SPEC §2, §6.2)", "updates")
+    target_entropy_coef: float = _f(1.0, "target entropy H̄ = −A/2 · coef (SPEC §6.2)", "updates")
+    grad_clip_norm: float = _f(
+        -1.0, "global grad-norm clip of every update; −1 = auto (3 for rsd, 0 = off for baselines; SPEC §2)", "updates"
+    )
+    dual_lambda_init: float = _f(
+        0.0, "initial dual λ₀; 0 = auto (20 for rsd, 30 for metra, 20 otherwise/unused; SPEC §2, §9.1)", "updates"
+    )
+    dual_slack: float = _f(1e-3, "ε of the dual constraint (applied as ε/T for rsd; SPEC §5, §9.1)", "updates")
+
+    # --- rsd representation / reward ---
+    repr_max_step: int = _f(300, "k: reward clip ±k/T before the ×T scaling (SPEC §6.1)", "rsd")
+    centring_weight: float = _f(1.0, "weight of the start-state centring term −‖ψ(s₀)‖ (SPEC §5, §15.14)", "rsd")
+
+    # --- rsd skill generator ---
+    gen_lr: float = _f(3e-2, "Adam lr of the skill generator, re-created every stage (SPEC §7.1, §7.3)", "generator")
+    gen_steps: int = _f(100, "generator gradient steps per stage (SPEC §7.3)", "generator")
+    gen_init_std: float = _f(0.3, "generator std at every reset σ₀ (SPEC §7.1)", "generator")
+    gen_std_min: float = _f(0.1, "lower clamp of the generator std (SPEC §7.1)", "generator")
+    gen_std_max: float = _f(0.5, "upper clamp of the generator std (SPEC §7.1)", "generator")
+    gen_grad_clip: float = _f(3.0, "grad-norm clip of the generator step; 0 = off (SPEC §7.3)", "generator")
+    gen_value_samples: int = _f(3, "action samples in V(z) of the regret estimate (SPEC §7.6)", "generator")
+    gen_kl_weight: float = _f(10.0, "w2 = α₁: weight of the KL/diversity term (SPEC §7.3, §10: paper 5)", "generator")
+    gen_conf_weight: float = _f(3.0, "w3 = α₂: weight of the seen-state confidence (SPEC §7.3, §10: paper 1)", "generator")
+    population_size: int = _f(20, "l: maximum size of the population P_z (SPEC §7.2, §10: paper 15)", "generator")
+    stage_repeat: int = _f(3, "stage length = stage_repeat · |P_z| epochs (SPEC §7.3)", "generator")
+    dedup_threshold: float = _f(0.1, "a new generator whose mean is this close to a member is dropped (SPEC §7.3)", "generator")
+    min_weight_factor: float = _f(0.1, "mixture weight floor = factor / population_size (SPEC §7.4)", "generator")
+    kl_mode: str = _f("authors", "authors (single-sample surrogate) | mc (Monte-Carlo KL) (SPEC §15.5)", "generator")
+    confidence_mode: str = _f("chunked", "chunked (authors' 16-chunk max) | global (paper's max) (SPEC §15.6)", "generator")
+    stage_rule: str = _f("authors", "authors (3·|P_z| epochs) | fixed (fixed_stage_epochs) (SPEC §15.3)", "generator")
+    fixed_stage_epochs: int = _f(50, "stage length in epochs when stage_rule=fixed (SPEC §15.3)", "generator")
+    explore_type: str = _f("generator", "skills after buffer-ready: generator | uniform U[-1,1]^d (SPEC §7.4)", "generator")
+
+    # --- baselines ---
+    dads_alt_skills: int = _f(100, "L: alternative skills in the DADS reward (SPEC §9.2)", "baselines")
+    lsd_spectral_norm: bool = _f(True, "spectral norm on every linear layer of LSD's φ (SPEC §9.2)", "baselines")
+
+
+FIELDS: tuple[dataclasses.Field[Any], ...] = dataclasses.fields(TrainConfig)
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in FIELDS)
+FIELD_DOCS: dict[str, str] = {f.name: f.metadata["doc"] for f in FIELDS}
+FIELD_GROUPS: dict[str, str] = {f.name: f.metadata["group"] for f in FIELDS}
+FIELD_TYPES: dict[str, type] = {
+    name: t for name, t in typing.get_type_hints(TrainConfig).items() if name in FIELD_DOCS
+}
+GROUP_TITLES: dict[str, str] = {
+    "run": "run",
+    "rollouts": "rollouts",
+    "updates": "updates (SAC, φ, dual)",
+    "rsd": "RSD representation and reward",
+    "generator": "RSD skill generator",
+    "baselines": "baselines",
+}
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "method": METHODS,
+    "preset": PRESETS,
+    "precision": PRECISIONS,
+    "kl_mode": ("authors", "mc"),
+    "confidence_mode": ("chunked", "global"),
+    "stage_rule": ("authors", "fixed"),
+    "explore_type": ("generator", "uniform"),
+}
+
+_AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
+
+#: Per preset, the values that differ from the TrainConfig defaults (which are the authors' values, SPEC §14).
+PRESET_VALUES: dict[str, dict[str, Any]] = {
+    "authors": dict(_AUTHORS_RUN),
+    # Paper table (SPEC §10) where it differs from the script: α₁ 5, α₂ 1, l 15. The paper's d = 2 for the
+    # point maze is what skill_dim=auto already gives.
+    "paper": {**_AUTHORS_RUN, "gen_kl_weight": 5.0, "gen_conf_weight": 1.0, "population_size": 15},
+    # Sized for the 2-core CPU (docs/config.md, CPU-PERF.md): 2×256 and batch 256 cut an epoch from 47 s to
+    # 2.6 s on pointmaze; a 1e6 buffer holds the whole ~1.15M-step run at a third of the memory.
+    "cpu": {
+        "hidden_dim": 256,
+        "batch_size": 256,
+        "buffer_size": 1_000_000,
+        "total_env_steps": CPU_TOTAL_ENV_STEPS,
+        "checkpoint_every": 20,
+        "eval_every": 50,
+    },
+}
+
+
+def env_names() -> tuple[str, ...]:
+    """The valid env names: ``rsd.envs.ENV_NAMES``, or the fallback list while that package is absent."""
+    try:
+        from rsd.envs import ENV_NAMES  # imported lazily: pulls in gymnasium and mujoco
+    except ImportError:
+        return FALLBACK_ENV_NAMES
+    return tuple(ENV_NAMES)
+
+
+def _unknown(kind: str, value: object, valid: tuple[str, ...]) -> ConfigError:
+    return ConfigError(f"unknown {kind} {value!r}; valid {kind}s are: {', '.join(valid)}")
+
+
+def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-large", **overrides: Any) -> TrainConfig:
+    """TrainConfig for ``preset`` with ``method``/``env`` set and keyword overrides applied (not yet resolved)."""
+    if preset not in PRESETS:
+        raise _unknown("preset", preset, PRESETS)
+    values: dict[str, Any] = {**PRESET_VALUES[preset], "preset": preset, "method": method, "env": env}
+    for key, value in overrides.items():
+        if key == "preset":
+            raise ConfigError("the preset is chosen by make_config's first argument, not an override")
+        _check_key(key)
+        values[key] = _check_type(key, value)
+    return TrainConfig(**values)
+
+
+def resolve(cfg: TrainConfig) -> TrainConfig:
+    """A copy with the auto values filled in: skill_dim, grad_clip_norm, dual_lambda_init (idempotent)."""
+    changes: dict[str, Any] = {}
+    if cfg.skill_dim == 0:
+        changes["skill_dim"] = 2 if cfg.env.startswith("pointmaze") else 4
+    if cfg.grad_clip_norm == -1.0:
+        changes["grad_clip_norm"] = 3.0 if cfg.method == "rsd" else 0.0
+    if cfg.dual_lambda_init == 0.0:
+        changes["dual_lambda_init"] = 30.0 if cfg.method == "metra" else 20.0
+    return dataclasses.replace(cfg, **changes)
+
+
+# ---------------------------------------------------------------- validation
+
+_POSITIVE_INTS = (
+    "total_env_steps",
+    "checkpoint_every",
+    "max_path_length",
+    "trajectories_per_epoch",
+    "grad_steps_per_epoch",
+    "batch_size",
+    "buffer_size",
+    "min_buffer_size",
+    "hidden_dim",
+    "hidden_layers",
+    "skill_dim",
+    "repr_max_step",
+    "gen_steps",
+    "gen_value_samples",
+    "population_size",
+    "stage_repeat",
+    "fixed_stage_epochs",
+    "dads_alt_skills",
+)
+_NON_NEGATIVE_INTS = ("seed", "eval_every", "torch_threads")
+_POSITIVE_FLOATS = ("lr_policy", "lr_q", "lr_alpha", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
+_NON_NEGATIVE_FLOATS = (
+    "dual_slack",
+    "centring_weight",
+    "gen_grad_clip",
+    "gen_kl_weight",
+    "gen_conf_weight",
+    "dedup_threshold",
+    "grad_clip_norm",
+)
+
+
+def validate(cfg: TrainConfig) -> None:
+    """Raise ConfigError naming the first problem found; auto values are checked after :func:`resolve`."""
+    _validate_types(cfg)
+    cfg = resolve(cfg)
+    if cfg.env not in (names := env_names()):
+        raise _unknown("env", cfg.env, names)
+    for name, choices in _CHOICES.items():
+        value = getattr(cfg, name)
+        if value not in choices:
+            raise ConfigError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    for name in FIELD_NAMES:
+        value = getattr(cfg, name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{name} must be a finite number; got {value!r}")
+    for name in _POSITIVE_INTS + _POSITIVE_FLOATS:
+        if getattr(cfg, name) <= 0:
+            raise ConfigError(f"{name} must be > 0; got {getattr(cfg, name)!r}")
+    for name in _NON_NEGATIVE_INTS + _NON_NEGATIVE_FLOATS:
+        if getattr(cfg, name) < 0:
+            raise ConfigError(f"{name} must be >= 0; got {getattr(cfg, name)!r}")
+    _validate_ranges(cfg)
+    _validate_device(cfg.device)
+    if not cfg.out.strip():
+        raise ConfigError("out must be a non-empty folder path")
+
+
+def _validate_types(cfg: TrainConfig) -> None:
+    for name in FIELD_NAMES:
+        _check_type(name, getattr(cfg, name))
+
+
+def _validate_ranges(cfg: TrainConfig) -> None:
+    if not 0.0 <= cfg.gamma < 1.0:
+        raise ConfigError(f"gamma must be in [0, 1); got {cfg.gamma!r}")
+    if not 0.0 < cfg.tau <= 1.0:
+        raise ConfigError(f"tau must be in (0, 1]; got {cfg.tau!r}")
+    if not 0.0 <= cfg.min_weight_factor <= 1.0:
+        raise ConfigError(f"min_weight_factor must be in [0, 1]; got {cfg.min_weight_factor!r}")
+    if not 0.0 < cfg.gen_std_min <= cfg.gen_std_max:
+        raise ConfigError(
+            f"need 0 < gen_std_min <= gen_std_max; got gen_std_min={cfg.gen_std_min!r}, gen_std_max={cfg.gen_std_max!r}"
+        )
+    if not cfg.gen_std_min <= cfg.gen_init_std <= cfg.gen_std_max:
+        raise ConfigError(
+            f"gen_init_std={cfg.gen_init_std!r} must lie in [gen_std_min, gen_std_max] = "
+            f"[{cfg.gen_std_min!r}, {cfg.gen_std_max!r}]"
+        )
+    if cfg.batch_size > cfg.buffer_size:
+        raise ConfigError(f"batch_size ({cfg.batch_size}) must not exceed buffer_size ({cfg.buffer_size})")
+    if cfg.min_buffer_size > cfg.buffer_size:
+        raise ConfigError(
+            f"min_buffer_size ({cfg.min_buffer_size}) must not exceed buffer_size ({cfg.buffer_size}): training would never start"
+        )
+    epoch_steps = cfg.max_path_length * cfg.trajectories_per_epoch
+    if cfg.total_env_steps < epoch_steps:
+        raise ConfigError(
+            f"total_env_steps ({cfg.total_env_steps}) is shorter than one epoch "
+            f"(max_path_length × trajectories_per_epoch = {epoch_steps})"
+        )
+
+
+def _validate_device(device: str) -> None:
+    if device == "cpu":
+        return
+    head, _, index = device.partition(":")
+    if head != "cuda" or (index and not index.isdigit()):
+        raise ConfigError(f"device must be cpu, cuda or cuda:N; got {device!r}")
+    import torch  # only for a CUDA request: importing torch costs a second
+
+    if not torch.cuda.is_available():
+        raise ConfigError(f"device {device!r} requested but torch.cuda.is_available() is False (torch {torch.__version__})")
+    if index and int(index) >= torch.cuda.device_count():
+        raise ConfigError(f"device {device!r} requested but only {torch.cuda.device_count()} CUDA device(s) exist")
+
+
+# ---------------------------------------------------------------- types, overrides, (de)serialisation
+
+
+def _check_key(key: str) -> None:
+    if key not in FIELD_DOCS:
+        close = difflib.get_close_matches(key, FIELD_NAMES, n=3, cutoff=0.6)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise ConfigError(f"unknown config key {key!r}{hint} (`rsd config show` lists every key)")
+
+
+def _type_name(t: type) -> str:
+    return {int: "an integer", float: "a number", str: "a string", bool: "a boolean"}[t]
+
+
+def _check_type(name: str, value: Any) -> Any:
+    """``value`` if it has ``name``'s type (an int is accepted, and converted, for a float field)."""
+    expected = FIELD_TYPES[name]
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    if expected is bool:
+        ok = isinstance(value, bool)
+    elif expected is int:
+        ok = is_int
+    elif expected is float:
+        ok = is_int or isinstance(value, float)
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ConfigError(f"{name} must be {_type_name(expected)}; got {value!r} ({type(value).__name__})")
+    return float(value) if expected is float else value
+
+
+_TRUE = ("true", "1", "yes", "on")
+_FALSE = ("false", "0", "no", "off")
+
+
+def parse_value(name: str, text: str) -> Any:
+    """Parse the string ``text`` as the value of field ``name`` (ConfigError on an unknown key or bad value)."""
+    _check_key(name)
+    expected = FIELD_TYPES[name]
+    if expected is str:
+        return text
+    if expected is bool:
+        if text.strip().lower() in _TRUE:
+            return True
+        if text.strip().lower() in _FALSE:
+            return False
+        raise ConfigError(f"{name} must be a boolean (true/false/1/0); got {text!r}")
+    if expected is int:
+        return _parse_int(name, text)
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"{name} must be a number; got {text!r}") from None
+
+
+def _parse_int(name: str, text: str) -> int:
+    """An integer, also written as ``3_000_000`` or ``3e6`` (but not ``2.5``)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        as_float = float(text)
+    except ValueError:
+        raise ConfigError(f"{name} must be an integer; got {text!r}") from None
+    if not math.isfinite(as_float) or as_float != int(as_float):
+        raise ConfigError(f"{name} must be an integer; got {text!r}")
+    return int(as_float)
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``"key=value"`` → ``(key, typed value)``."""
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override {item!r} is not of the form key=value")
+    if key == "preset":
+        raise ConfigError("the preset cannot be overridden with --set; use --preset")
+    return key, parse_value(key, text)
+
+
+def apply_overrides(cfg: TrainConfig, items: list[str] | tuple[str, ...]) -> TrainConfig:
+    """A copy of ``cfg`` with each ``"key=value"`` applied in order (a later one wins)."""
+    changes = dict(parse_override(item) for item in items)
+    return dataclasses.replace(cfg, **changes)
+
+
+def to_dict(cfg: TrainConfig) -> dict[str, Any]:
+    """The fields as a JSON-ready dict, in declaration order."""
+    return {name: getattr(cfg, name) for name in FIELD_NAMES}
+
+
+def from_dict(data: dict[str, Any]) -> TrainConfig:
+    """TrainConfig from :func:`to_dict` output; unknown keys or wrong types raise ConfigError.
+
+    Keys missing from ``data`` (a config written before a field existed) take the dataclass default.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"a config must be a JSON object; got {type(data).__name__}")
+    values = {}
+    for key, value in data.items():
+        _check_key(key)
+        values[key] = _check_type(key, value)
+    return TrainConfig(**values)
+
+
+def hashed_fields() -> tuple[str, ...]:
+    """The fields that must match between a checkpoint and the run resuming from it."""
+    return tuple(n for n in FIELD_NAMES if n not in RESUME_MUTABLE_FIELDS)
+
+
+def config_hash(cfg: TrainConfig) -> str:
+    """sha256 (hex) of the resolved values of :func:`hashed_fields` (auto and explicit values hash alike)."""
+    resolved = resolve(cfg)
+    payload = {name: getattr(resolved, name) for name in hashed_fields()}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def diff_configs(a: dict[str, Any] | TrainConfig, b: dict[str, Any] | TrainConfig, fields: tuple[str, ...] | None = None) -> dict[str, tuple[Any, Any]]:
+    """``{field: (value in a, value in b)}`` for the (resolved) fields that differ."""
+    ca = resolve(a if isinstance(a, TrainConfig) else from_dict(a))
+    cb = resolve(b if isinstance(b, TrainConfig) else from_dict(b))
+    names = fields if fields is not None else FIELD_NAMES
+    return {n: (getattr(ca, n), getattr(cb, n)) for n in names if getattr(ca, n) != getattr(cb, n)}
+
+
+# ---------------------------------------------------------------- documentation
+
+
+def preset_default(preset: str, name: str) -> Any:
+    """The value field ``name`` takes in ``preset`` before overrides and auto-resolution."""
+    return PRESET_VALUES[preset].get(name, FIELD_DEFAULTS[name])
+
+
+FIELD_DEFAULTS: dict[str, Any] = {f.name: f.default for f in FIELDS}
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def describe_fields(preset: str = "cpu") -> str:
+    """Every field, grouped, with its type, its value in ``preset`` and in the presets that differ (for --help)."""
+    lines: list[str] = [f"defaults are those of the {preset} preset; other presets in parentheses where they differ", ""]
+    for group, title in GROUP_TITLES.items():
+        lines.append(f"{title}:")
+        for name in FIELD_NAMES:
+            if FIELD_GROUPS[name] != group:
+                continue
+            default = preset if name == "preset" else preset_default(preset, name)
+            others = [
+                f"{p}: {_fmt(preset_default(p, name))}"
+                for p in PRESETS
+                if name != "preset" and preset_default(p, name) != default
+            ]
+            extra = f"  ({', '.join(others)})" if others else ""
+            lines.append(f"  {name} = {_fmt(default)}  [{FIELD_TYPES[name].__name__}]{extra}")
+            lines.append(f"      {FIELD_DOCS[name]}")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def format_config(cfg: TrainConfig) -> str:
+    """The values of ``cfg`` with their docs, grouped (``rsd config show``)."""
+    width = max(len(n) for n in FIELD_NAMES)
+    lines: list[str] = []
+    for group, title in GROUP_TITLES.items():
+        lines.append(f"# {title}")
+        for name in FIELD_NAMES:
+            if FIELD_GROUPS[name] == group:
+                lines.append(f"{name:<{width}} = {_fmt(getattr(cfg, name)):<12} # {FIELD_DOCS[name]}")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
