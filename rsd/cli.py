@@ -1,15 +1,54 @@
 """The `rsd` command line. Each subcommand is a thin layer over a Python function.
 
-    rsd smoke      a short end-to-end check of the installation (seconds)
-    rsd version    print the package and core versions
+    rsd smoke        a short end-to-end check of the installation (seconds)
+    rsd version      print the package and core versions
+    rsd train        train one agent (rsd.trainer.train); `rsd train --help` lists every setting
+    rsd config show  print a resolved configuration with the documentation of every field
+
+Bad arguments or settings print a message on stderr and exit with code 2 before anything is written.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib
+import json
 import sys
+from pathlib import Path
+from typing import Any
 
-from rsd import smoke as smoke_mod
+from rsd import config as config_mod
+from rsd.config import ConfigError, TrainConfig
+
+EXIT_USAGE = 2
+
+TRAIN_EXAMPLES = """\
+examples:
+  rsd train --env pointmaze-large --method rsd                      # cpu preset, ~10 min on 2 cores
+  rsd train --env antmaze-large --method metra --preset authors --device cuda --precision bf16
+  rsd train --env pointmaze-large --method rsd --set batch_size=512 kl_mode=mc
+  rsd train --resume runs/pointmaze-large__rsd__0__20250101-120000 --steps 2e6
+
+--set KEY=VALUE sets any field below (typed: booleans accept true/false/1/0, integers accept 3e6).
+With --resume the configuration comes from RUN_DIR/config.json; only --steps, --device, --tensorboard,
+--out and --set of {mutable} may change it.
+
+settings (`rsd config show` prints a resolved configuration):
+"""
+
+
+# Flags that map one-to-one onto a config field: dest → field.
+_FLAG_FIELDS = {
+    "seed": "seed",
+    "steps": "total_env_steps",
+    "device": "device",
+    "precision": "precision",
+    "out": "out",
+    "tensorboard": "tensorboard",
+}
+# Flags that a resumed run may change (the corresponding fields are outside the config hash).
+_RESUME_FLAGS = {"steps", "device", "tensorboard", "out"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -18,19 +57,192 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("smoke", help="short end-to-end check of the installation")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sub.add_parser("version", help="print versions")
+    _add_train(sub)
+    _add_config(sub)
     return parser
+
+
+def _add_train(sub: Any) -> None:
+    mutable = ", ".join(sorted(config_mod.RESUME_MUTABLE_FIELDS))
+    p = sub.add_parser(
+        "train",
+        help="train one agent",
+        description="Train one agent and print the run folder.",
+        epilog=TRAIN_EXAMPLES.format(mutable=mutable) + config_mod.describe_fields(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    # Defaults are None so that "given" can be told from "not given" (needed for --resume).
+    p.add_argument("--env", help=f"environment: {', '.join(config_mod.env_names())}")
+    p.add_argument("--method", help=f"algorithm: {', '.join(config_mod.METHODS)}")
+    p.add_argument("--preset", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")
+    p.add_argument("--seed", help="random seed (default 0)")
+    p.add_argument("--steps", help="total environment steps, e.g. 1152000 or 1e7 (default: the preset's)")
+    p.add_argument("--device", help="cpu | cuda | cuda:N (default cpu)")
+    p.add_argument("--precision", help="fp32 | bf16 (default fp32)")
+    p.add_argument("--out", help="folder for run folders (default runs)")
+    p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="override any setting listed below (repeatable)")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest valid checkpoint")
+    p.add_argument("--tensorboard", action="store_true", default=None, help="also write TensorBoard events")
+
+
+def _add_config(sub: Any) -> None:
+    p = sub.add_parser("config", help="inspect configurations", description="Inspect configurations.")
+    csub = p.add_subparsers(dest="config_command", metavar="ACTION")
+    show = csub.add_parser(
+        "show",
+        help="print a resolved configuration with field docs",
+        description="Print the resolved configuration of a preset/method/env with the documentation of every field.",
+    )
+    show.add_argument("--preset", default="cpu", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")
+    show.add_argument("--method", default="rsd", help=f"{', '.join(config_mod.METHODS)} (default rsd)")
+    show.add_argument("--env", default="pointmaze-large", help="environment (default pointmaze-large)")
+    show.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                      help="overrides, as for rsd train")
+    show.add_argument("--json", action="store_true", help="print JSON instead of the annotated listing")
+
+
+# ---------------------------------------------------------------- train
+
+
+def _given_values(args: argparse.Namespace) -> dict[str, tuple[Any, str]]:
+    """The fields set by run-level flags and --set items: ``{field: (typed value, how it was given)}``.
+
+    A field given both as a flag and via --set with different values is refused.
+    """
+    given: dict[str, tuple[Any, str]] = {}
+    for dest, field in _FLAG_FIELDS.items():
+        raw = getattr(args, dest)
+        if raw is not None:
+            value = raw if isinstance(raw, bool) else config_mod.parse_value(field, raw)
+            given[field] = (value, f"--{dest}" if isinstance(raw, bool) else f"--{dest} {raw}")
+    for item in args.overrides:
+        key, value = config_mod.parse_override(item)
+        if key in ("env", "method"):
+            raise ConfigError(f"--set {key}=… is not accepted; use --{key}")
+        earlier = given.get(key)
+        if earlier is not None and not earlier[1].startswith("--set ") and earlier[0] != value:
+            raise ConfigError(f"{key} given twice: {earlier[1]} and --set {item}")
+        given[key] = (value, f"--set {item}")
+    return given
+
+
+def new_run_config(args: argparse.Namespace) -> TrainConfig:
+    """The validated, resolved config of a new run from the parsed `rsd train` arguments."""
+    if not args.env or not args.method:
+        raise ConfigError("--env and --method are required (unless --resume RUN_DIR is given)")
+    if args.method not in config_mod.METHODS:
+        raise ConfigError(f"unknown method {args.method!r}; valid methods are: {', '.join(config_mod.METHODS)}")
+    cfg = config_mod.make_config(args.preset or "cpu", args.method, args.env)
+    cfg = dataclasses.replace(cfg, **{k: v for k, (v, _) in _given_values(args).items()})
+    cfg = config_mod.resolve(cfg)
+    config_mod.validate(cfg)
+    return cfg
+
+
+def resume_config(args: argparse.Namespace) -> TrainConfig:
+    """The stored config of ``args.resume`` with the changes a resumed run may make, validated."""
+    from rsd.runlog import RunDir
+
+    stored = RunDir.open(args.resume).config
+    for dest in ("env", "method", "preset"):
+        given = getattr(args, dest)
+        if given is not None and given != getattr(stored, dest):
+            raise _resume_refusal(f"--{dest} {given}", dest, getattr(stored, dest))
+    changes: dict[str, Any] = {}
+    for key, (value, how) in _given_values(args).items():
+        if key in config_mod.RESUME_MUTABLE_FIELDS:
+            changes[key] = value
+            continue
+        # Compare resolved values, so that e.g. --set skill_dim=0 (auto) matches a stored 2.
+        proposed = getattr(config_mod.resolve(dataclasses.replace(stored, **{key: value})), key)
+        if proposed != getattr(stored, key):
+            raise _resume_refusal(how, key, getattr(stored, key))
+    cfg = dataclasses.replace(stored, **changes)
+    config_mod.validate(cfg)
+    return cfg
+
+
+def _resume_refusal(given: str, key: str, stored: Any) -> ConfigError:
+    mutable = ", ".join(sorted(config_mod.RESUME_MUTABLE_FIELDS))
+    return ConfigError(
+        f"{given} conflicts with the resumed run's {key} = {stored!r}; a resumed run keeps its configuration "
+        f"(only --steps, --device, --tensorboard, --out and --set of {mutable} may change)"
+    )
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from rsd.runlog import tensorboard_unavailable_reason
+
+    cfg = resume_config(args) if args.resume else new_run_config(args)
+    if cfg.tensorboard and (reason := tensorboard_unavailable_reason()) is not None:
+        raise ConfigError(reason)
+    try:
+        trainer = importlib.import_module("rsd.trainer")
+    except ImportError as e:
+        print(f"rsd: error: the trainer (rsd.trainer) cannot be imported: {e}", file=sys.stderr)
+        return 1
+    resume_dir = Path(args.resume) if args.resume else None
+    run_dir = trainer.train(cfg, resume_dir=resume_dir)
+    print(run_dir)
+    return 0
+
+
+# ---------------------------------------------------------------- config show
+
+
+def cmd_config_show(args: argparse.Namespace) -> int:
+    if args.method not in config_mod.METHODS:
+        raise ConfigError(f"unknown method {args.method!r}; valid methods are: {', '.join(config_mod.METHODS)}")
+    cfg = config_mod.make_config(args.preset, args.method, args.env)
+    cfg = config_mod.resolve(config_mod.apply_overrides(cfg, args.overrides))
+    config_mod.validate(cfg)
+    if args.json:
+        print(json.dumps(config_mod.to_dict(cfg), indent=2))
+    else:
+        print(f"# rsd config: preset {cfg.preset}, method {cfg.method}, env {cfg.env} "
+              f"(auto values resolved; hash {config_mod.config_hash(cfg)[:12]})")
+        print(config_mod.format_config(cfg), end="")
+    return 0
+
+
+# ---------------------------------------------------------------- entry point
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Errors that mean "bad input" (exit 2): config, run-folder and checkpoint errors."""
+    from rsd.checkpoint import CheckpointError
+    from rsd.runlog import RunDirError
+
+    return (ConfigError, RunDirError, CheckpointError)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command == "smoke":
-        return smoke_mod.run(seed=args.seed)
-    if args.command == "version":
-        import rsd
-        from rsd import _core
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse: --help (0) or a usage error (2, message already printed)
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    try:
+        if args.command == "smoke":
+            from rsd import smoke as smoke_mod
 
-        print(f"rsd {rsd.__version__} (core {_core.__version__})")
-        return 0
+            return smoke_mod.run(seed=args.seed)
+        if args.command == "version":
+            import rsd
+            from rsd import _core
+
+            print(f"rsd {rsd.__version__} (core {_core.__version__})")
+            return 0
+        if args.command == "train":
+            return cmd_train(args)
+        if args.command == "config" and args.config_command == "show":
+            return cmd_config_show(args)
+    except _user_errors() as e:
+        print(f"rsd: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.command == "config":
+        print("rsd: error: `rsd config` needs an action: show (see `rsd config --help`)", file=sys.stderr)
+        return EXIT_USAGE
     parser.print_help(sys.stderr)
-    return 2
+    return EXIT_USAGE

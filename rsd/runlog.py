@@ -1,0 +1,416 @@
+"""The run folder: ``config.json``, per-epoch metrics (parquet + CSV), optional TensorBoard, a progress bar.
+
+Layout of one run::
+
+    {out}/{env}__{method}__{seed}__{YYYYmmdd-HHMMSS}/
+        config.json          resolved TrainConfig + rsd/torch versions + config hash (written once, atomically)
+        metrics.parquet      one row per epoch, rewritten atomically after every append
+        metrics.csv          the same rows as CSV
+        checkpoints/         see rsd.checkpoint
+        tensorboard/         only with --tensorboard
+
+Every file is replaced by writing a temporary file in the same folder, flushing it to disk and renaming it
+over the old one, so a crash leaves either the old or the new version, never a half-written file.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import numbers
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import IO, Any
+
+from rsd import config as config_mod
+from rsd.config import TrainConfig
+
+CONFIG_FILE = "config.json"
+METRICS_PARQUET = "metrics.parquet"
+METRICS_CSV = "metrics.csv"
+CHECKPOINT_DIR = "checkpoints"
+TENSORBOARD_DIR = "tensorboard"
+
+
+class RunDirError(ValueError):
+    """A run folder is missing, incomplete or unreadable; the message names the file."""
+
+
+# ---------------------------------------------------------------- atomic files
+
+
+def fsync_dir(path: Path) -> None:
+    """Make a rename inside ``path`` durable (no-op where directories cannot be opened, e.g. Windows)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
+    """Call ``write(file)`` on a temporary file next to ``path``, fsync it and rename it onto ``path``."""
+    path = Path(path)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    atomic_write(path, lambda f: f.write(data))
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+
+
+# ---------------------------------------------------------------- run folder
+
+
+def run_name(cfg: TrainConfig, now: _dt.datetime) -> str:
+    return f"{cfg.env}__{cfg.method}__{cfg.seed}__{now.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _versions() -> dict[str, str]:
+    import torch
+
+    import rsd
+
+    return {"rsd_version": rsd.__version__, "torch_version": str(torch.__version__)}
+
+
+class RunDir:
+    """One run folder. Make a new one with :meth:`create`, reopen one (to resume) with :meth:`open`."""
+
+    def __init__(self, path: Path, config: TrainConfig, config_hash: str, info: dict[str, Any]):
+        self.path = Path(path)
+        self.config = config
+        self.config_hash = config_hash
+        #: everything config.json holds besides the config (versions, creation time)
+        self.info = info
+
+    @property
+    def config_path(self) -> Path:
+        return self.path / CONFIG_FILE
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.path / CHECKPOINT_DIR
+
+    @property
+    def tensorboard_dir(self) -> Path:
+        return self.path / TENSORBOARD_DIR
+
+    @classmethod
+    def create(cls, cfg: TrainConfig, now: _dt.datetime | None = None) -> RunDir:
+        """Validate ``cfg``, make ``{out}/{env}__{method}__{seed}__{time}[-k]/`` and write config.json.
+
+        ``-2``, ``-3``, … is appended when a folder of that name already exists (two runs started in the
+        same second). The folder is claimed with an exclusive ``mkdir``, so concurrent runs never share one.
+        """
+        cfg = config_mod.resolve(cfg)
+        config_mod.validate(cfg)
+        now = now or _dt.datetime.now()
+        out = Path(cfg.out)
+        out.mkdir(parents=True, exist_ok=True)
+        base = run_name(cfg, now)
+        path = out / base
+        suffix = 1
+        while True:
+            try:
+                path.mkdir()
+                break
+            except FileExistsError:
+                suffix += 1
+                path = out / f"{base}-{suffix}"
+        digest = config_mod.config_hash(cfg)
+        info = {**_versions(), "config_hash": digest, "created": now.isoformat(timespec="seconds")}
+        atomic_write_json(path / CONFIG_FILE, {**info, "config": config_mod.to_dict(cfg)})
+        (path / CHECKPOINT_DIR).mkdir()
+        fsync_dir(out)
+        return cls(path, cfg, digest, info)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str]) -> RunDir:
+        """Reopen a run folder written by :meth:`create` (for resuming or analysis)."""
+        path = Path(path)
+        if not path.is_dir():
+            raise RunDirError(f"run folder {str(path)!r} does not exist")
+        cfg_file = path / CONFIG_FILE
+        if not cfg_file.is_file():
+            raise RunDirError(f"{cfg_file}: missing; {str(path)!r} is not a run folder")
+        try:
+            data = json.loads(cfg_file.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise RunDirError(f"{cfg_file}: unreadable ({e})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+            raise RunDirError(f"{cfg_file}: no 'config' object")
+        try:
+            cfg = config_mod.from_dict(data["config"])
+        except config_mod.ConfigError as e:
+            raise RunDirError(f"{cfg_file}: {e}") from None
+        digest = config_mod.config_hash(cfg)
+        stored = data.get("config_hash")
+        if stored is not None and stored != digest:
+            raise RunDirError(
+                f"{cfg_file}: stored config_hash {stored} does not match its config ({digest}); the file was edited"
+            )
+        info = {k: v for k, v in data.items() if k != "config"}
+        return cls(path, cfg, digest, info)
+
+    def metrics(self) -> MetricsLog:
+        """The metrics log of this run (existing rows are loaded, so a resumed run appends to them)."""
+        return MetricsLog(self.path)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+
+# ---------------------------------------------------------------- metrics
+
+
+def _scalar(key: str, value: Any) -> bool | int | float | str | None:
+    """Plain Python scalar for ``value`` (numpy scalars, 0-d arrays, one-element tensors too), else TypeError."""
+    if value is None or isinstance(value, (bool, str, int, float)):
+        return value
+    item = getattr(value, "item", None)
+    if callable(item):
+        try:
+            value = item()
+        except (ValueError, RuntimeError):
+            raise TypeError(f"metric {key!r} must be a scalar; got an array of shape {getattr(value, 'shape', '?')}") from None
+    if isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    raise TypeError(f"metric {key!r} must be a scalar (bool, int, float, str or None); got {type(value).__name__}")
+
+
+class MetricsLog:
+    """Rows of per-epoch metrics, mirrored to ``metrics.parquet`` and ``metrics.csv`` after every change.
+
+    Each row is a flat dict with an integer ``epoch``; rows may carry different keys (missing ones are
+    null). Integer and float values in one column become float.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str]):
+        self.folder = Path(folder)
+        self.rows: list[dict[str, Any]] = []
+        parquet = self.folder / METRICS_PARQUET
+        if parquet.exists():
+            self.rows = self._read(parquet)
+
+    @staticmethod
+    def _read(parquet: Path) -> list[dict[str, Any]]:
+        import polars as pl
+
+        try:
+            frame = pl.read_parquet(parquet)
+        except Exception as e:  # polars raises several error types for a damaged file
+            raise RunDirError(f"{parquet}: unreadable ({e})") from None
+        # Nulls were only padding for keys a row did not have.
+        return [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
+
+    @property
+    def parquet_path(self) -> Path:
+        return self.folder / METRICS_PARQUET
+
+    @property
+    def csv_path(self) -> Path:
+        return self.folder / METRICS_CSV
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def last_epoch(self) -> int | None:
+        return self.rows[-1]["epoch"] if self.rows else None
+
+    def append(self, row: dict[str, Any], write: bool = True) -> None:
+        """Add one epoch's row (``row["epoch"]`` must be an int larger than the last one) and rewrite the files."""
+        if "epoch" not in row:
+            raise ValueError("a metrics row needs an 'epoch' key")
+        clean = {str(k): _scalar(str(k), v) for k, v in row.items()}
+        epoch = clean["epoch"]
+        if not isinstance(epoch, int) or isinstance(epoch, bool):
+            raise TypeError(f"metrics 'epoch' must be an int; got {row['epoch']!r}")
+        last = self.last_epoch()
+        if last is not None and epoch <= last:
+            raise ValueError(f"metrics epoch {epoch} is not after the last logged epoch {last}")
+        self.rows.append(clean)
+        if write:
+            self.write()
+
+    def truncate_after(self, epoch: int) -> int:
+        """Drop rows with ``epoch`` > ``epoch`` (resuming from an older checkpoint); returns how many, rewrites."""
+        before = len(self.rows)
+        self.rows = [r for r in self.rows if r["epoch"] <= epoch]
+        dropped = before - len(self.rows)
+        if dropped:
+            self.write()
+        return dropped
+
+    def frame(self) -> Any:
+        """The rows as a polars DataFrame (columns in order of first appearance, ``epoch`` first)."""
+        import polars as pl
+
+        columns: dict[str, None] = {"epoch": None}
+        for row in self.rows:
+            columns.update(dict.fromkeys(row))
+        if not self.rows:
+            return pl.DataFrame(schema={"epoch": pl.Int64})
+        data = {c: [r.get(c) for r in self.rows] for c in columns}
+        return pl.DataFrame(data, strict=False)
+
+    def write(self) -> None:
+        """Rewrite metrics.parquet and metrics.csv atomically."""
+        frame = self.frame()
+        atomic_write(self.parquet_path, frame.write_parquet)
+        atomic_write(self.csv_path, frame.write_csv)
+
+
+def read_metrics(run_path: str | os.PathLike[str]) -> Any:
+    """The metrics of a run folder as a polars DataFrame."""
+    import polars as pl
+
+    return pl.read_parquet(Path(run_path) / METRICS_PARQUET)
+
+
+# ---------------------------------------------------------------- TensorBoard
+
+
+def tensorboard_unavailable_reason() -> str | None:
+    """None when ``torch.utils.tensorboard`` imports, else why not (shown when --tensorboard is requested)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+    except Exception as e:  # ImportError, or tensorboard's own import-time errors
+        return (
+            f"--tensorboard needs torch.utils.tensorboard, which cannot be imported ({type(e).__name__}: {e}); "
+            "install the 'tensorboard' package or drop --tensorboard"
+        )
+    return None
+
+
+class TensorBoardLog:
+    """Scalars of each metrics row as TensorBoard events under ``{run}/tensorboard/``."""
+
+    def __init__(self, log_dir: str | os.PathLike[str]):
+        reason = tensorboard_unavailable_reason()
+        if reason is not None:
+            raise RunDirError(reason)
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=str(log_dir))
+
+    def log(self, row: dict[str, Any], step: int) -> None:
+        for key, value in row.items():
+            if isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(float(value)):
+                self.writer.add_scalar(key, float(value), step)
+
+    def close(self) -> None:
+        self.writer.flush()
+        self.writer.close()
+
+
+# ---------------------------------------------------------------- progress
+
+
+class Progress:
+    """A tqdm bar over env steps, with epoch, env steps/s, gradient steps/s and the last CoverCoords.
+
+    Rates are measured from this object's creation (after a resume: from the resumed position).
+    """
+
+    def __init__(
+        self,
+        total_env_steps: int,
+        initial_env_steps: int = 0,
+        initial_grad_steps: int = 0,
+        file: IO[str] | None = None,
+        disable: bool | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        from tqdm import tqdm
+
+        self._clock = clock
+        self._t0 = clock()
+        self._env0 = initial_env_steps
+        self._grad0 = initial_grad_steps
+        self.env_steps = initial_env_steps
+        self.grad_steps = initial_grad_steps
+        self.epoch: int | None = None
+        self.cover: float | None = None
+        self._file = file if file is not None else sys.stderr
+        self.bar = tqdm(
+            total=total_env_steps,
+            initial=initial_env_steps,
+            unit="step",
+            unit_scale=True,
+            dynamic_ncols=True,
+            file=self._file,
+            disable=disable,
+        )
+
+    def rates(self) -> tuple[float, float]:
+        """(env steps/s, gradient steps/s) since start."""
+        elapsed = max(self._clock() - self._t0, 1e-9)
+        return (self.env_steps - self._env0) / elapsed, (self.grad_steps - self._grad0) / elapsed
+
+    def postfix(self) -> dict[str, str]:
+        env_rate, grad_rate = self.rates()
+        fields = {"epoch": str(self.epoch), "env/s": f"{env_rate:.0f}", "grad/s": f"{grad_rate:.1f}"}
+        if self.cover is not None:
+            fields["cover"] = f"{self.cover:g}"
+        return fields
+
+    def update(self, env_steps: int, epoch: int, grad_steps: int, cover: float | None = None) -> None:
+        """Move to the absolute counts ``env_steps``/``grad_steps`` after ``epoch``; ``cover`` = last CoverCoords."""
+        self.bar.update(env_steps - self.env_steps)
+        self.env_steps, self.grad_steps, self.epoch = env_steps, grad_steps, epoch
+        if cover is not None:
+            self.cover = cover
+        self.bar.set_postfix(self.postfix(), refresh=True)
+
+    def summary(self, line: str) -> None:
+        """Print one line (e.g. an evaluation summary) above the bar without breaking it."""
+        self.bar.write(line, file=self._file)
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def format_summary(epoch: int, env_steps: int, values: dict[str, Any], keys: Iterable[str] | None = None) -> str:
+    """``"epoch 50 | 240k steps | cover 31 | ..."``, a one-line evaluation summary."""
+    shown = keys if keys is not None else values.keys()
+    parts = [f"epoch {epoch}", f"{env_steps:,} steps"]
+    for k in shown:
+        v = values.get(k)
+        if v is not None:
+            parts.append(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}")
+    return " | ".join(parts)
