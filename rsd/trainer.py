@@ -1,0 +1,289 @@
+"""The training loop: one epoch at a time, top to bottom (SPEC §3).
+
+    epoch e:
+      skills  <- generator (RSD, SPEC §7.7) or the method's prior (baselines; RSD before buffer-ready)
+      paths   <- B envs in lockstep, one fixed skill per path, stochastic actions
+      buffer  <- paths;  RSD: final-state ψ's -> generator
+      if buffer ready: G times { batch <- buffer.sample; φ/λ step; rewards with updated φ; SAC step }
+      metrics row; checkpoint every `checkpoint_every` epochs; CoverCoords every `eval_every` epochs
+
+`train(cfg)` is what the CLI calls; sweeps can call it directly. Everything a resumed run needs is in
+the checkpoint (networks, optimisers, λ, α, the generator and its population, the previous-stage
+snapshot, the replay buffer, every RNG stream, the counters), so a run killed at any point continues
+from its newest valid checkpoint and reproduces the uninterrupted run's metrics on CPU.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rsd._core import CoverageGrid, TransitionBuffer
+from rsd.batch import Batch
+from rsd.checkpoint import latest_valid_checkpoint, load_checkpoint, save_checkpoint
+from rsd.collect import Collector
+from rsd.config import TrainConfig, config_hash, resolve, validate
+from rsd.envs import make_env
+from rsd.evaluate import cover_coords
+from rsd.generator import SkillGenerator
+from rsd.methods import make_method
+from rsd.runlog import Progress, RunDir, TensorBoardLog
+from rsd.sac import SAC
+
+#: Seed offsets of the independent random streams, so that no stream's use shifts another's.
+ENV_STREAM, GENERATOR_STREAM, BUFFER_STREAM, PRIOR_STREAM, REGRET_S0_STREAM, EVAL_STREAM = 0, 1, 2, 3, 4, 5
+
+
+def stream_seed(seed: int, stream: int) -> int:
+    """A 32-bit seed for stream `stream` of run seed `seed`; runs with nearby seeds share no stream."""
+    return int(np.random.SeedSequence([seed, stream]).generate_state(1)[0])
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite; the last good checkpoint is kept."""
+
+
+class Trainer:
+    """Owns every piece of training state; `run()` executes the remaining epochs."""
+
+    def __init__(self, cfg: TrainConfig, run: RunDir) -> None:
+        self.cfg = cfg
+        self.run_dir = run
+        self.device = torch.device(cfg.device)
+        if cfg.torch_threads > 0:
+            torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        self.collector = Collector.make(cfg.env, cfg.trajectories_per_epoch, seed=stream_seed(cfg.seed, ENV_STREAM),
+                                        max_episode_steps=cfg.max_path_length, device=self.device)
+        obs_dim, action_dim = self.collector.obs_dim, self.collector.action_dim
+        self.skill_dim = cfg.skill_dim
+        self.method = make_method(cfg.method, cfg, obs_dim, action_dim, self.skill_dim, self.device)
+        self.agent = SAC(cfg, obs_dim, self.skill_dim, action_dim, self.device)
+        self.generator = (SkillGenerator(cfg, self.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), self.device)
+                          if cfg.method == "rsd" else None)
+        self.buffer = TransitionBuffer(cfg.buffer_size, obs_dim, action_dim, self.skill_dim,
+                                       seed=stream_seed(cfg.seed, BUFFER_STREAM))
+        self.prior_rng = np.random.default_rng(stream_seed(cfg.seed, PRIOR_STREAM))
+        # SPEC §7.6: one fixed start observation for the regret estimate, from a single reset.
+        probe = make_env(cfg.env, seed=stream_seed(cfg.seed, REGRET_S0_STREAM), max_episode_steps=cfg.max_path_length)
+        start_obs, _ = probe.reset()
+        probe.close()
+        self.regret_s0 = torch.as_tensor(np.asarray(start_obs, np.float32), device=self.device)
+        self.last_agent: Any = None  # previous-stage snapshot (SPEC §7.3 step 6); None = V_last ≡ 0
+        self.train_coverage = CoverageGrid(1.0)
+        self.epoch = 0
+        self.buffer_ready = False
+        self.env_steps = 0
+        self.grad_steps = 0
+        self.metrics = run.metrics()
+        self.wall_time_before = 0.0  # wall time of the run before this process (resume)
+        self.wall_time = 0.0  # wall time at the last epoch
+        self.last_cover: int | None = None
+
+    # ---------------------------------------------------------------- one epoch
+    def regret(self, z: torch.Tensor) -> torch.Tensor:
+        """Reg(z) = V_current(z) − V_last(z) at the fixed start state (SPEC §7.6)."""
+        s0 = self.regret_s0.expand(z.shape[0], -1)
+        value = self.agent.value(s0, z, self.cfg.gen_value_samples)
+        if self.last_agent is not None:
+            value = value - self.last_agent.value(s0, z, self.cfg.gen_value_samples)
+        return value
+
+    def choose_skills(self) -> tuple[np.ndarray, dict[str, float]]:
+        if self.generator is not None:
+            skills, info = self.generator.select_skills(self.buffer_ready, self.regret)
+            if info.get("stage_boundary", 0.0) == 1.0:
+                self.last_agent = self.agent.snapshot()
+            # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
+            return np.asarray(skills, np.float32), {k: v for k, v in info.items() if not math.isnan(v)}
+        return self.method.prior_skills(self.cfg.trajectories_per_epoch, self.prior_rng), {}
+
+    def run_epoch(self) -> dict[str, float]:
+        cfg = self.cfg
+        times: dict[str, float] = {}
+        t = time.perf_counter()
+        skills, row = self.choose_skills()
+        times["time_generator"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        paths = self.collector.collect(self.agent.act, skills, deterministic=False)
+        times["time_collect"] = time.perf_counter() - t
+        self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
+        self.train_coverage.add(paths.xy[:, 1:].reshape(-1, 2))
+        if self.generator is not None:
+            # SPEC §7.5: ψ of each path's last observation (the state before the final action),
+            # with φ as it was before this epoch's updates.
+            last = torch.as_tensor(paths.obs[:, -1], device=self.device)
+            self.generator.record_final_states(self.method.represent(last).float().cpu().numpy())
+        self.env_steps += paths.num_paths * paths.length
+        self.buffer_ready = self.buffer_ready or len(self.buffer) >= cfg.min_buffer_size
+
+        sums: dict[str, float] = {}
+        t_sample = t_repr = t_sac = 0.0
+        if self.buffer_ready:
+            for _ in range(cfg.grad_steps_per_epoch):
+                t0 = time.perf_counter()
+                batch = Batch.from_numpy(self.buffer.sample(cfg.batch_size), self.device)
+                t1 = time.perf_counter()
+                m = self.method.update_representation(batch)
+                rewards = self.method.rewards(batch)
+                t2 = time.perf_counter()
+                m.update(self.agent.update(batch, rewards))
+                t3 = time.perf_counter()
+                t_sample, t_repr, t_sac = t_sample + t1 - t0, t_repr + t2 - t1, t_sac + t3 - t2
+                for k, v in m.items():
+                    sums[k] = sums.get(k, 0.0) + v
+            self.grad_steps += cfg.grad_steps_per_epoch
+            row.update({k: v / cfg.grad_steps_per_epoch for k, v in sums.items()})
+        times.update(time_sample=t_sample, time_representation=t_repr, time_sac=t_sac)
+        row.update(times)
+        row.update(epoch=self.epoch, env_steps=self.env_steps, grad_steps=self.grad_steps,
+                   buffer_size=len(self.buffer), train_cover_coords=self.train_coverage.count())
+        return row
+
+    # ---------------------------------------------------------------- evaluation
+    def evaluate(self) -> dict[str, float]:
+        t = time.perf_counter()
+        with Collector.make(self.cfg.env, self.cfg.trajectories_per_epoch, seed=stream_seed(self.cfg.seed, EVAL_STREAM),
+                            max_episode_steps=self.cfg.max_path_length, device=self.device) as eval_collector:
+            result = cover_coords(eval_collector, self.agent.act, self.skill_dim, seed=stream_seed(self.cfg.seed, EVAL_STREAM))
+        self.last_cover = result.cover_coords
+        return {"eval_cover_coords": float(result.cover_coords), "time_eval": time.perf_counter() - t}
+
+    # ---------------------------------------------------------------- checkpoints
+    def state(self) -> dict[str, Any]:
+        return {
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "grad_steps": self.grad_steps,
+            "buffer_ready": self.buffer_ready,
+            "method": self.method.state_dict(),
+            "agent": self.agent.state_dict(),
+            "last_agent": None if self.last_agent is None else snapshot_state(self.last_agent),
+            "generator": None if self.generator is None else self.generator.state_dict(),
+            "prior_rng": self.prior_rng.bit_generator.state,
+            "env_rngs": [env.unwrapped.np_random.bit_generator.state for env in self.collector.envs],
+            "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if self.device.type == "cuda" else None,
+            "train_coverage": self.train_coverage.to_dict(),
+            "last_cover": self.last_cover,
+            "wall_time": self.wall_time,
+        }
+
+    def load_state(self, state: dict[str, Any], buffer: TransitionBuffer) -> None:
+        self.epoch = int(state["epoch"])
+        self.env_steps = int(state["env_steps"])
+        self.grad_steps = int(state["grad_steps"])
+        self.buffer_ready = bool(state["buffer_ready"])
+        self.method.load_state_dict(state["method"])
+        self.agent.load_state_dict(state["agent"])
+        if state["last_agent"] is not None:
+            self.last_agent = self.agent.snapshot()
+            load_snapshot_state(self.last_agent, state["last_agent"])
+        if self.generator is not None:
+            self.generator.load_state_dict(state["generator"])
+        self.prior_rng.bit_generator.state = state["prior_rng"]
+        for env, rng_state in zip(self.collector.envs, state["env_rngs"], strict=True):
+            env.unwrapped.np_random.bit_generator.state = rng_state
+        torch.set_rng_state(state["torch_rng"])
+        if state["cuda_rng"] is not None:
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
+        self.train_coverage = CoverageGrid.from_dict(state["train_coverage"])
+        self.last_cover = state["last_cover"]
+        self.wall_time_before = self.wall_time = float(state["wall_time"])
+        self.buffer = buffer
+
+    def checkpoint(self) -> None:
+        save_checkpoint(self.run_dir.path, self.epoch, self.state(), self.buffer, config_hash(self.cfg),
+                        config=self.cfg)
+
+    # ---------------------------------------------------------------- the loop
+    def run(self, n_epochs: int) -> None:
+        cfg = self.cfg
+        steps_per_epoch = cfg.trajectories_per_epoch * cfg.max_path_length
+        progress = Progress(total_env_steps=n_epochs * steps_per_epoch, initial_env_steps=self.env_steps,
+                            initial_grad_steps=self.grad_steps)
+        tensorboard = TensorBoardLog(self.run_dir.tensorboard_dir) if cfg.tensorboard else None
+        started = time.perf_counter()
+        try:
+            while self.epoch < n_epochs:
+                t0 = time.perf_counter()
+                try:
+                    row = self.run_epoch()
+                except FloatingPointError as err:
+                    raise TrainingDiverged(
+                        f"{err} at epoch {self.epoch} ({cfg.precision}); stopping. The last good checkpoint "
+                        f"is kept in {self.run_dir.checkpoints}") from None
+                self.epoch += 1
+                if cfg.eval_every > 0 and self.epoch % cfg.eval_every == 0:
+                    row.update(self.evaluate())
+                    progress.summary(f"epoch {self.epoch}: env steps {self.env_steps:,}, "
+                                     f"CoverCoords {self.last_cover} (authors protocol)")
+                row["time_epoch"] = time.perf_counter() - t0
+                row["wall_time"] = self.wall_time = self.wall_time_before + time.perf_counter() - started
+                bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
+                if bad:
+                    raise TrainingDiverged(f"non-finite {bad[0]} at epoch {self.epoch - 1}; stopping. The last "
+                                           f"good checkpoint is kept in {self.run_dir.checkpoints}")
+                self.metrics.append(row, write=False)
+                if tensorboard is not None:
+                    tensorboard.log(row, self.env_steps)
+                progress.update(env_steps=self.env_steps, epoch=self.epoch, grad_steps=self.grad_steps,
+                                cover=self.last_cover)
+                if self.epoch % cfg.checkpoint_every == 0 or self.epoch == n_epochs:
+                    # Metrics first: a checkpoint never points past the rows on disk.
+                    self.metrics.write()
+                    self.checkpoint()
+        finally:
+            self.metrics.write()
+            progress.close()
+            if tensorboard is not None:
+                tensorboard.close()
+            self.collector.close()
+
+
+def snapshot_state(snap: Any) -> dict[str, Any]:
+    return {"policy": snap.policy.state_dict(), "q": snap.q.state_dict(), "log_alpha": snap.log_alpha.clone()}
+
+
+def load_snapshot_state(snap: Any, d: dict[str, Any]) -> None:
+    snap.policy.load_state_dict(d["policy"])
+    snap.q.load_state_dict(d["q"])
+    snap.log_alpha = d["log_alpha"].to(snap.log_alpha.device)
+
+
+def epochs_for(cfg: TrainConfig) -> int:
+    per_epoch = cfg.trajectories_per_epoch * cfg.max_path_length
+    return max(1, math.ceil(cfg.total_env_steps / per_epoch))
+
+
+def train(cfg: TrainConfig, resume_dir: Path | None = None) -> Path:
+    """Train `cfg` (or continue the run in `resume_dir`) and return the run folder."""
+    cfg = resolve(cfg)
+    validate(cfg)
+    if resume_dir is None:
+        run = RunDir.create(cfg)
+        trainer = Trainer(cfg, run)
+    else:
+        run = RunDir.open(Path(resume_dir))
+        trainer = Trainer(cfg, run)
+        found, reasons = latest_valid_checkpoint(run.path, config_hash(cfg), expected_config=cfg)
+        for reason in reasons:
+            print(f"skipping checkpoint: {reason}")
+        if found is not None:
+            state, buffer = load_checkpoint(found, config_hash(cfg), expected_config=cfg,
+                                            map_location=trainer.device)
+            trainer.load_state(state, buffer)
+            trainer.metrics.truncate_after(trainer.epoch - 1)  # rows of the epochs the checkpoint holds
+            print(f"resuming {run.path} from epoch {trainer.epoch}")
+        else:
+            trainer.metrics.truncate_after(-1)
+            print(f"no valid checkpoint in {run.path}; starting from epoch 0")
+    trainer.run(epochs_for(cfg))
+    return run.path

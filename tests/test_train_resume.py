@@ -1,0 +1,72 @@
+"""A killed run resumes from its last checkpoint and reproduces the uninterrupted run exactly (CPU)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from rsd.trainer import train
+from tests._tiny_train import tiny_config
+
+NONDETERMINISTIC = ("time_", "wall_time")
+
+
+def comparable(run_dir: Path) -> pl.DataFrame:
+    df = pl.read_parquet(run_dir / "metrics.parquet")
+    return df.select([c for c in df.columns if not c.startswith(NONDETERMINISTIC)])
+
+
+@pytest.mark.parametrize("method", ["rsd", "metra"])
+def test_stop_and_resume_matches_uninterrupted(tmp_path, method):
+    full = train(tiny_config(tmp_path / "a", method, epochs=6))
+    first = train(tiny_config(tmp_path / "b", method, epochs=3))
+    resumed = train(tiny_config(tmp_path / "b", method, epochs=6), resume_dir=first)
+    assert resumed == first
+    a, b = comparable(full), comparable(resumed)
+    assert a.height == b.height == 6
+    assert a.equals(b), f"metrics differ:\n{a}\n{b}"
+
+
+def test_sigkill_mid_run_loses_at_most_the_epochs_since_the_checkpoint(tmp_path):
+    cfg = tiny_config(tmp_path, "rsd", epochs=40, checkpoint_every=3)
+    sets = [f"{k}={getattr(cfg, k)}" for k in (
+        "trajectories_per_epoch", "max_path_length", "min_buffer_size", "buffer_size", "batch_size",
+        "hidden_dim", "grad_steps_per_epoch", "population_size", "gen_steps", "stage_repeat",
+        "checkpoint_every", "eval_every", "torch_threads")]
+    args = [sys.executable, "-m", "rsd", "train", "--env", "pointmaze-large", "--method", "rsd", "--preset", "cpu",
+            "--seed", str(cfg.seed), "--steps", str(cfg.total_env_steps), "--out", str(tmp_path / "runs")]
+    for s in sets:
+        args += ["--set", s]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    runs = tmp_path / "runs"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        found = list(runs.glob("*/checkpoints/epoch_000003/manifest.json"))
+        if found:
+            break
+        time.sleep(0.02)
+    else:
+        proc.kill()
+        pytest.fail(f"no checkpoint appeared: {proc.communicate()[0].decode()[-2000:]}")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    run_dir = found[0].parents[2]
+    assert proc.returncode == -signal.SIGKILL
+    resumed = subprocess.run([sys.executable, "-m", "rsd", "train", "--resume", str(run_dir), "--steps",
+                              str(cfg.total_env_steps)], capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert "resuming" in resumed.stdout
+    df = pl.read_parquet(run_dir / "metrics.parquet")
+    assert df["epoch"].to_list() == list(range(40))
+    assert json.loads((run_dir / "config.json").read_text())["config"]["method"] == "rsd"
+    # The killed-and-resumed run equals an uninterrupted one, epoch for epoch.
+    uninterrupted = train(tiny_config(tmp_path / "clean", "rsd", epochs=40, checkpoint_every=3))
+    assert comparable(uninterrupted).equals(comparable(run_dir))
