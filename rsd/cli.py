@@ -131,8 +131,6 @@ def new_run_config(args: argparse.Namespace) -> TrainConfig:
     """The validated, resolved config of a new run from the parsed `rsd train` arguments."""
     if not args.env or not args.method:
         raise ConfigError("--env and --method are required (unless --resume RUN_DIR is given)")
-    if args.method not in config_mod.METHODS:
-        raise ConfigError(f"unknown method {args.method!r}; valid methods are: {', '.join(config_mod.METHODS)}")
     cfg = config_mod.make_config(args.preset or "cpu", args.method, args.env)
     cfg = dataclasses.replace(cfg, **{k: v for k, (v, _) in _given_values(args).items()})
     cfg = config_mod.resolve(cfg)
@@ -192,8 +190,6 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_config_show(args: argparse.Namespace) -> int:
-    if args.method not in config_mod.METHODS:
-        raise ConfigError(f"unknown method {args.method!r}; valid methods are: {', '.join(config_mod.METHODS)}")
     cfg = config_mod.make_config(args.preset, args.method, args.env)
     cfg = config_mod.resolve(config_mod.apply_overrides(cfg, args.overrides))
     config_mod.validate(cfg)

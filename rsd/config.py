@@ -260,8 +260,12 @@ def validate(cfg: TrainConfig) -> None:
     """Raise ConfigError naming the first problem found; auto values are checked after :func:`resolve`."""
     _validate_types(cfg)
     cfg = resolve(cfg)
+    if cfg.method not in METHODS:
+        raise _unknown("method", cfg.method, METHODS)
     if cfg.env not in (names := env_names()):
         raise _unknown("env", cfg.env, names)
+    if cfg.preset not in PRESETS:
+        raise _unknown("preset", cfg.preset, PRESETS)
     for name, choices in _CHOICES.items():
         value = getattr(cfg, name)
         if value not in choices:

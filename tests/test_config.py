@@ -1,0 +1,315 @@
+"""TrainConfig: presets, auto values, validation, typed overrides, hashing, (de)serialisation."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rsd import config as C
+from rsd.config import ConfigError, TrainConfig
+
+DESIGN_FIELDS = {
+    # name: (type, default) exactly as in the training design
+    "env": (str, "pointmaze-large"), "method": (str, "rsd"), "preset": (str, "cpu"), "seed": (int, 0),
+    "device": (str, "cpu"), "precision": (str, "fp32"), "out": (str, "runs"), "tensorboard": (bool, False),
+    "torch_threads": (int, 0), "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
+    "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
+    "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0),
+    "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 1e-3),
+    "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
+    "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, -1.0), "dual_lambda_init": (float, 0.0),
+    "dual_slack": (float, 1e-3), "repr_max_step": (int, 300), "centring_weight": (float, 1.0),
+    "gen_lr": (float, 3e-2), "gen_steps": (int, 100), "gen_init_std": (float, 0.3), "gen_std_min": (float, 0.1),
+    "gen_std_max": (float, 0.5), "gen_grad_clip": (float, 3.0), "gen_value_samples": (int, 3),
+    "gen_kl_weight": (float, 10.0), "gen_conf_weight": (float, 3.0), "population_size": (int, 20),
+    "stage_repeat": (int, 3), "dedup_threshold": (float, 0.1), "min_weight_factor": (float, 0.1),
+    "kl_mode": (str, "authors"), "confidence_mode": (str, "chunked"), "stage_rule": (str, "authors"),
+    "fixed_stage_epochs": (int, 50), "explore_type": (str, "generator"), "dads_alt_skills": (int, 100),
+    "lsd_spectral_norm": (bool, True),
+}
+RUN_LENGTH_FIELDS = {"total_env_steps", "checkpoint_every", "eval_every"}
+
+
+def test_fields_match_the_design():
+    assert set(C.FIELD_NAMES) == set(DESIGN_FIELDS) | RUN_LENGTH_FIELDS
+    cfg = TrainConfig()
+    for name, (typ, default) in DESIGN_FIELDS.items():
+        assert C.FIELD_TYPES[name] is typ, name
+        assert getattr(cfg, name) == default and type(getattr(cfg, name)) is typ, name
+
+
+def test_every_field_has_a_doc():
+    for name in C.FIELD_NAMES:
+        assert len(C.FIELD_DOCS[name]) > 10, name
+    # the SPEC-derived settings cite their section
+    for name in ("batch_size", "lr_phi", "gen_kl_weight", "kl_mode", "dads_alt_skills"):
+        assert "SPEC §" in C.FIELD_DOCS[name]
+
+
+def test_presets_differ_where_documented():
+    authors = C.make_config("authors", "rsd", "antmaze-large")
+    paper = C.make_config("paper", "rsd", "antmaze-large")
+    cpu = C.make_config("cpu", "rsd", "antmaze-large")
+    assert C.diff_configs(authors, paper) == {
+        "preset": ("authors", "paper"),
+        "gen_kl_weight": (10.0, 5.0),
+        "gen_conf_weight": (3.0, 1.0),
+        "population_size": (20, 15),
+    }
+    assert C.diff_configs(authors, cpu) == {
+        "preset": ("authors", "cpu"),
+        "hidden_dim": (1024, 256),
+        "batch_size": (1024, 256),
+        "buffer_size": (3_000_000, 1_000_000),
+        "total_env_steps": (96_000_000, 1_152_000),
+        "checkpoint_every": (100, 20),
+        "eval_every": (500, 50),
+    }
+    assert authors.lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # SPEC §14 / §15.1
+
+
+def test_paper_preset_pointmaze_skill_dim_is_two():
+    assert C.resolve(C.make_config("paper", "rsd", "pointmaze-large")).skill_dim == 2
+
+
+def test_cpu_preset_runs_about_ten_minutes_at_2_5_s_per_epoch():
+    cfg = C.make_config("cpu", "rsd", "pointmaze-large")
+    epochs = cfg.total_env_steps / (cfg.max_path_length * cfg.trajectories_per_epoch)
+    assert epochs * 2.5 == pytest.approx(600, rel=0.05)
+
+
+def test_unknown_preset_lists_the_valid_ones():
+    with pytest.raises(ConfigError, match="authors, paper, cpu"):
+        C.make_config("fast", "rsd", "pointmaze-large")
+
+
+@pytest.mark.parametrize(
+    ("env", "method", "skill_dim", "clip", "lam"),
+    [
+        ("pointmaze-large", "rsd", 2, 3.0, 20.0),
+        ("antmaze-large", "rsd", 4, 3.0, 20.0),
+        ("antmaze-medium", "metra", 4, 0.0, 30.0),
+        ("ant", "lsd", 4, 0.0, 20.0),
+        ("pointmaze-large", "diayn", 2, 0.0, 20.0),
+        ("pointmaze-large", "dads", 2, 0.0, 20.0),
+    ],
+)
+def test_resolve_fills_auto_values(env, method, skill_dim, clip, lam):
+    cfg = C.resolve(C.make_config("authors", method, env))
+    assert (cfg.skill_dim, cfg.grad_clip_norm, cfg.dual_lambda_init) == (skill_dim, clip, lam)
+    assert C.resolve(cfg) == cfg
+
+
+def test_resolve_keeps_explicit_values():
+    cfg = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large", skill_dim=5, grad_clip_norm=0.0, dual_lambda_init=7))
+    assert (cfg.skill_dim, cfg.grad_clip_norm, cfg.dual_lambda_init) == (5, 0.0, 7.0)
+
+
+def test_every_preset_method_env_validates():
+    for preset in C.PRESETS:
+        for method in C.METHODS:
+            for env in C.env_names():
+                C.validate(C.make_config(preset, method, env))
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"method": "sac"}, "valid methods are: rsd, metra, lsd, diayn, dads"),
+        ({"env": "maze"}, "valid envs are: pointmaze-large"),
+        ({"preset": "x"}, "valid presets are: authors, paper, cpu"),
+        ({"precision": "fp16"}, "precision must be one of fp32, bf16"),
+        ({"kl_mode": "exact"}, "kl_mode must be one of authors, mc"),
+        ({"confidence_mode": "max"}, "confidence_mode must be one of chunked, global"),
+        ({"stage_rule": "x"}, "stage_rule must be one of authors, fixed"),
+        ({"explore_type": "random"}, "explore_type must be one of generator, uniform"),
+        ({"batch_size": 0}, "batch_size must be > 0"),
+        ({"hidden_dim": -3}, "hidden_dim must be > 0"),
+        ({"lr_phi": 0.0}, "lr_phi must be > 0"),
+        ({"seed": -1}, "seed must be >= 0"),
+        ({"eval_every": -1}, "eval_every must be >= 0"),
+        ({"gamma": 1.0}, r"gamma must be in \[0, 1\)"),
+        ({"tau": 0.0}, r"tau must be in \(0, 1\]"),
+        ({"min_weight_factor": 1.5}, "min_weight_factor"),
+        ({"gen_std_min": 0.6}, "gen_std_min <= gen_std_max"),
+        ({"gen_init_std": 0.05}, "gen_init_std"),
+        ({"batch_size": 2000, "buffer_size": 1000, "min_buffer_size": 500}, "must not exceed buffer_size"),
+        ({"min_buffer_size": 2_000_000}, "training would never start"),
+        ({"total_env_steps": 100}, "shorter than one epoch"),
+        ({"lr_q": float("nan")}, "lr_q must be a finite number"),
+        ({"grad_clip_norm": -2.0}, "grad_clip_norm must be >= 0"),
+        ({"device": "tpu"}, "device must be cpu, cuda or cuda:N"),
+        ({"out": " "}, "out must be a non-empty"),
+        ({"batch_size": 3.0}, "batch_size must be an integer"),
+        ({"lsd_spectral_norm": 1}, "lsd_spectral_norm must be a boolean"),
+        ({"seed": True}, "seed must be an integer"),
+    ],
+)
+def test_validate_rejects(changes, message):
+    cfg = dataclasses.replace(C.make_config("cpu", "rsd", "pointmaze-large"), **changes)
+    with pytest.raises(ConfigError, match=message):
+        C.validate(cfg)
+
+
+def test_cuda_refused_without_a_gpu(monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    cfg = C.make_config("cpu", "rsd", "pointmaze-large", device="cuda")
+    with pytest.raises(ConfigError, match="is_available"):
+        C.validate(cfg)
+
+
+def test_env_names_fall_back_when_envs_cannot_be_imported(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "rsd.envs", None)  # makes `import rsd.envs` raise ImportError
+    assert C.env_names() == C.FALLBACK_ENV_NAMES
+
+
+def test_fallback_env_names_match_the_envs_package():
+    envs = pytest.importorskip("rsd.envs")
+    assert tuple(envs.ENV_NAMES) == C.FALLBACK_ENV_NAMES
+
+
+# ---------------------------------------------------------------- overrides
+
+
+def test_overrides_are_typed():
+    cfg = C.apply_overrides(
+        C.make_config("cpu", "rsd", "pointmaze-large"),
+        ["batch_size=512", "buffer_size=2e6", "lr_phi=3e-4", "lsd_spectral_norm=false", "kl_mode=mc",
+         "tensorboard=1", "gamma=1", "min_buffer_size=5_000"],
+    )
+    assert cfg.batch_size == 512 and type(cfg.batch_size) is int
+    assert cfg.buffer_size == 2_000_000 and type(cfg.buffer_size) is int
+    assert cfg.lr_phi == 3e-4
+    assert cfg.lsd_spectral_norm is False and cfg.tensorboard is True
+    assert cfg.kl_mode == "mc"
+    assert cfg.gamma == 1.0 and type(cfg.gamma) is float
+    assert cfg.min_buffer_size == 5000
+
+
+@pytest.mark.parametrize("text", ["true", "True", "1", "yes"])
+def test_bool_true_spellings(text):
+    assert C.parse_value("tensorboard", text) is True
+
+
+@pytest.mark.parametrize("text", ["false", "FALSE", "0", "no"])
+def test_bool_false_spellings(text):
+    assert C.parse_value("tensorboard", text) is False
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("batch_size=2.5", "batch_size must be an integer"),
+        ("batch_size=big", "batch_size must be an integer"),
+        ("lr_q=fast", "lr_q must be a number"),
+        ("lsd_spectral_norm=2", "must be a boolean"),
+        ("batch_sise=3", "did you mean batch_size"),
+        ("zzzz=3", "rsd config show"),
+        ("batch_size", "not of the form key=value"),
+        ("=3", "not of the form key=value"),
+        ("preset=paper", "use --preset"),
+    ],
+)
+def test_bad_overrides(item, message):
+    with pytest.raises(ConfigError, match=message):
+        C.apply_overrides(TrainConfig(), [item])
+
+
+def test_later_override_wins():
+    assert C.apply_overrides(TrainConfig(), ["seed=1", "seed=2"]).seed == 2
+
+
+def test_make_config_rejects_unknown_and_mistyped_keywords():
+    with pytest.raises(ConfigError, match="did you mean hidden_dim"):
+        C.make_config("cpu", "rsd", "pointmaze-large", hiden_dim=3)
+    with pytest.raises(ConfigError, match="hidden_dim must be an integer"):
+        C.make_config("cpu", "rsd", "pointmaze-large", hidden_dim="3")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(min_value=0, max_value=10**12))
+def test_int_override_round_trip(n):
+    assert C.apply_overrides(TrainConfig(), [f"seed={n}"]).seed == n
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(allow_nan=False, allow_infinity=False))
+def test_float_override_round_trip(x):
+    assert C.apply_overrides(TrainConfig(), [f"tau={x!r}"]).tau == x
+
+
+# ---------------------------------------------------------------- hash and (de)serialisation
+
+
+def test_config_hash_is_stable():
+    a = C.make_config("cpu", "rsd", "pointmaze-large")
+    assert C.config_hash(a) == C.config_hash(C.make_config("cpu", "rsd", "pointmaze-large"))
+    # auto and explicit values hash alike
+    assert C.config_hash(a) == C.config_hash(C.resolve(a))
+    assert len(C.config_hash(a)) == 64
+
+
+def test_config_hash_ignores_resume_mutable_fields():
+    a = C.make_config("cpu", "rsd", "pointmaze-large")
+    b = dataclasses.replace(
+        a, total_env_steps=10**7, out="elsewhere", device="cuda", tensorboard=True, checkpoint_every=1, eval_every=0,
+        torch_threads=2,
+    )
+    assert C.config_hash(a) == C.config_hash(b)
+
+
+@pytest.mark.parametrize("name", C.hashed_fields())
+def test_config_hash_sees_every_other_field(name):
+    a = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large"))
+    value = getattr(a, name)
+    if isinstance(value, bool):
+        new = not value
+    elif isinstance(value, (int, float)):
+        new = value + 1
+    else:
+        new = value + "x"
+    assert C.config_hash(a) != C.config_hash(dataclasses.replace(a, **{name: new}))
+
+
+def test_dict_round_trip_through_json():
+    cfg = C.resolve(C.make_config("paper", "metra", "antmaze-medium", seed=4))
+    data = json.loads(json.dumps(C.to_dict(cfg)))
+    assert C.from_dict(data) == cfg
+    assert list(data) == list(C.FIELD_NAMES)
+
+
+def test_from_dict_errors():
+    with pytest.raises(ConfigError, match="unknown config key"):
+        C.from_dict({"nope": 1})
+    with pytest.raises(ConfigError, match="seed must be an integer"):
+        C.from_dict({"seed": "1"})
+    # a missing key (config older than the field) takes the default
+    assert C.from_dict({"seed": 3}).lsd_spectral_norm is True
+
+
+def test_from_dict_converts_int_for_float_fields():
+    cfg = C.from_dict({"gamma": 1})
+    assert type(cfg.gamma) is float
+
+
+def test_format_config_and_describe_fields_contain_every_field_and_doc():
+    listing = C.format_config(C.resolve(TrainConfig()))
+    described = C.describe_fields()
+    for name in C.FIELD_NAMES:
+        assert name in listing and C.FIELD_DOCS[name] in listing
+        assert f"  {name} = " in described and C.FIELD_DOCS[name] in described
+    assert "hidden_dim = 256  [int]  (authors: 1024, paper: 1024)" in described
+
+
+def test_docs_config_md_covers_every_field():
+    doc = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+    text = doc.read_text()
+    for name in C.FIELD_NAMES:
+        assert f"`{name}`" in text, name
