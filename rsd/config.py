@@ -507,6 +507,6 @@ def format_config(cfg: TrainConfig) -> str:
         lines.append(f"# {title}")
         for name in FIELD_NAMES:
             if FIELD_GROUPS[name] == group:
-                lines.append(f"{name:<{width}} = {_fmt(getattr(cfg, name)):<12} # {FIELD_DOCS[name]}")
+                lines.append(f"{name:<{width}} = {_fmt(getattr(cfg, name)):<16} # {FIELD_DOCS[name]}")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"

@@ -196,7 +196,7 @@ def test_config_show_prints_resolved_values_and_docs(capsys):
     assert code == 0
     for name in C.FIELD_NAMES:
         assert name in out and C.FIELD_DOCS[name] in out
-    assert "dual_lambda_init       = 30.0" in out
+    assert "dual_lambda_init       = 30.0 " in out
     assert "skill_dim              = 4" in out
     assert "hidden_dim             = 1024" in out
 
