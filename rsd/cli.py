@@ -181,8 +181,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"rsd: error: the trainer (rsd.trainer) cannot be imported: {e}", file=sys.stderr)
         return 1
     resume_dir = Path(args.resume) if args.resume else None
-    run_dir = trainer.train(cfg, resume_dir=resume_dir)
-    print(run_dir)
+    try:
+        run_dir = trainer.train(cfg, resume_dir=resume_dir)
+    except trainer.TrainingDiverged as e:
+        print(f"rsd: error: {e}", file=sys.stderr)
+        return 1
+    print(f"run folder: {run_dir}")
     return 0
 
 

@@ -221,7 +221,7 @@ class Trainer:
                         f"{err} at epoch {self.epoch} ({cfg.precision}); stopping. The last good checkpoint "
                         f"is kept in {self.run_dir.checkpoints}") from None
                 self.epoch += 1
-                if cfg.eval_every > 0 and self.epoch % cfg.eval_every == 0:
+                if cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs):
                     row.update(self.evaluate())
                     progress.summary(f"epoch {self.epoch}: env steps {self.env_steps:,}, "
                                      f"CoverCoords {self.last_cover} (authors protocol)")
@@ -286,4 +286,6 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None) -> Path:
             trainer.metrics.truncate_after(-1)
             print(f"no valid checkpoint in {run.path}; starting from epoch 0")
     trainer.run(epochs_for(cfg))
+    if trainer.last_cover is not None:
+        print(f"CoverCoords (authors protocol, 100 trajectories): {trainer.last_cover}")
     return run.path
