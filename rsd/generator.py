@@ -683,14 +683,13 @@ class SkillGenerator:
         except (ValueError, TypeError, KeyError) as err:
             raise ValueError(f"bad state 'rng': {err}") from err
 
+        new_mu = mu.detach().to(device=self.device, dtype=torch.float32).clone().requires_grad_(True)
+        new_rho = rho.detach().to(device=self.device, dtype=torch.float32).clone().requires_grad_(True)
+        optimizer = torch.optim.Adam([new_mu, new_rho], lr=self.settings.gen_lr)
+        optimizer.load_state_dict(state["optimizer"])
+
         # Everything validated: commit.
-        with torch.no_grad():
-            self._mu.copy_(mu.to(self._mu))
-            self._rho.copy_(rho.to(self._rho))
-        self._mu.grad = None
-        self._rho.grad = None
-        self._optimizer = self._new_optimizer()
-        self._optimizer.load_state_dict(state["optimizer"])
+        self._mu, self._rho, self._optimizer = new_mu, new_rho, optimizer
         self._population = population
         self._generators = generators
         self._new_trial = SeenBuffer(d)

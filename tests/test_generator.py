@@ -252,7 +252,6 @@ def test_greedy_mixture_weights_match_softmax_with_floor():
     stds = np.array([m[3] for m in members])
     expected = reference_weights(second, first, means, stds, max_size=20, factor=0.1)
     assert_allclose(gen.population_weights(), expected, rtol=1e-9, atol=1e-12)
-    assert np.isclose(gen.population_weights(), gen.population_weights().min()).sum() >= 1
     assert (expected <= 0.005 / expected.sum() + 1e-12).any()  # the floor is active here
 
 
@@ -538,3 +537,49 @@ def test_simple_namespace_config_works():
     cfg = types.SimpleNamespace(**vars(make_cfg(gen_steps=1)))
     gen = SkillGenerator(cfg, 2, seed=0, device="cpu")
     assert boundary_epochs(run_epochs(gen, 7)) == [6]
+
+
+def test_one_generator_step_matches_the_loss_written_out_by_hand():
+    gen = SkillGenerator(make_cfg(gen_steps=1, dedup_threshold=0.0), 2, seed=21, device="cpu")
+    place_members(gen, [[0.3, -0.2]], sigma=0.2)
+    run_epochs(gen, 3 + 6)  # stage length 3·2 = 6 ready epochs done: the next call is a boundary
+    stage_states = gen.state_dict()["stage_states"].double()
+    window = gen.population_members()
+    recorder = Recorder(gen)
+    _, info = gen.select_skills(True, recorder)
+    assert info["stage_boundary"] == 1.0 and len(recorder.calls) == 1
+    z = recorder.calls[0]["z"].double()
+
+    mu = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    rho = torch.full((2,), math.log(0.3), dtype=torch.float64, requires_grad=True)
+    sigma = rho.exp()
+    eps = torch.atanh(z) / 0.3  # the noise that produced z from the reset generator
+    z_reparam = torch.tanh(mu + sigma * eps)
+    log_q = reference_tanh_log_prob(z, mu, sigma)
+    r = z[:, 0]
+    r_hat = (r - r.mean()) / (r.std() + 1e-6)
+    mixture = torch.distributions.MixtureSameFamily(
+        torch.distributions.Categorical(probs=torch.ones(2, dtype=torch.float64) / 2),
+        torch.distributions.Independent(
+            torch.distributions.Normal(
+                torch.tensor(np.array([m[2] for m in window])), torch.tensor(np.array([m[3] for m in window]))
+            ),
+            1,
+        ),
+    )
+    log_p = mixture.log_prob(z_reparam)
+    kl = log_p.exp() * (log_p - log_q)
+    n = (len(stage_states) // 16) * 16
+    chunks = reference_tanh_log_prob(stage_states[:n].reshape(-1, 16, 2), mu, sigma).view(16, -1)
+    conf = chunks.max(dim=1)[0].clamp(max=0)
+    loss = (-log_q * r_hat - 10.0 * kl).mean() - 3.0 * conf.mean()
+    loss.backward()
+
+    assert info["gen_loss"] == pytest.approx(loss.item(), rel=1e-4, abs=1e-4)
+    assert info["gen_kl"] == pytest.approx(kl.mean().item(), rel=1e-4, abs=1e-5)
+    assert info["gen_confidence"] == pytest.approx(conf.mean().item(), rel=1e-4, abs=1e-5)
+    assert info["gen_log_q"] == pytest.approx(log_q.mean().item(), rel=1e-4, abs=1e-5)
+    # Adam's first step moves each coordinate by lr against the sign of its gradient.
+    mu_after, sigma_after = gen.generator_params()
+    assert_allclose(mu_after.numpy(), -0.03 * np.sign(mu.grad.numpy()), atol=1e-5)
+    assert_allclose(np.log(sigma_after.numpy()), math.log(0.3) - 0.03 * np.sign(rho.grad.numpy()), atol=1e-5)
