@@ -442,7 +442,10 @@ class SkillGenerator:
             value = torch.as_tensor(value).detach().to(device=self.device, dtype=torch.float32).reshape(-1)
         r = torch.as_tensor(out).detach().to(device=self.device, dtype=torch.float32).reshape(-1)
         if r.numel() != z.shape[0]:
-            raise ValueError(f"regret(z) must return {z.shape[0]} values for z of shape {tuple(z.shape)}, got {r.numel()}")
+            raise ValueError(
+                f"regret(z) must return {z.shape[0]} values for z of shape {tuple(z.shape)}, "
+                f"got {r.numel()}"
+            )
         if not bool(torch.isfinite(r).all()):
             raise ValueError("regret(z) returned non-finite values")
         return r, value
@@ -573,7 +576,8 @@ class SkillGenerator:
             policy_loss = (-log_q * r_hat - s.gen_kl_weight * kl).mean()
         else:
             window_samples = self._window_samples(means, stds)
-            kl_mean = (mixture_log_prob(window_samples, means, stds) - tanh_normal_log_prob(window_samples, mu, sigma)).mean()
+            log_p_window = mixture_log_prob(window_samples, means, stds)
+            kl_mean = (log_p_window - tanh_normal_log_prob(window_samples, mu, sigma)).mean()
             policy_loss = (-log_q * r_hat).mean() - s.gen_kl_weight * kl_mean
 
         log_q_points = normal_log_prob(conf_u, mu, sigma) - conf_log_jacobian

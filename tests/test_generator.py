@@ -332,14 +332,17 @@ def test_global_confidence_and_small_buffer_fallbacks():
 def test_tanh_normal_log_prob_matches_the_reference_and_stays_finite_at_the_edges():
     mu, sigma = torch.tensor([0.3, -0.2]), torch.tensor([0.3, 0.5])
     x = torch.tensor([[0.1, -0.4], [0.99, -0.999], [1.0, -1.0]])
-    assert_allclose(tanh_normal_log_prob(x, mu, sigma).numpy(), reference_tanh_log_prob(x, mu, sigma).numpy(), rtol=1e-5)
+    assert_allclose(
+        tanh_normal_log_prob(x, mu, sigma).numpy(), reference_tanh_log_prob(x, mu, sigma).numpy(), rtol=1e-5
+    )
     assert torch.isfinite(tanh_normal_log_prob(torch.tensor([[1.2, -3.0]]), mu, sigma)).all()
     # At interior points it is the change-of-variables density of tanh(N(mu, sigma)).
     exact = torch.distributions.TransformedDistribution(
         torch.distributions.Independent(torch.distributions.Normal(mu.double(), sigma.double()), 1),
         [torch.distributions.TanhTransform()],
     ).log_prob(x[:1].double())
-    assert_allclose(tanh_normal_log_prob(x[:1].double(), mu.double(), sigma.double()).numpy(), exact.numpy(), atol=1e-5)
+    ours = tanh_normal_log_prob(x[:1].double(), mu.double(), sigma.double())
+    assert_allclose(ours.numpy(), exact.numpy(), atol=1e-5)
 
 
 def test_kl_surrogate_matches_a_hand_computation():
@@ -362,7 +365,8 @@ def test_kl_surrogate_matches_a_hand_computation():
         torch.distributions.Categorical(probs=torch.ones(3, dtype=torch.float64) / 3),
         torch.distributions.Independent(torch.distributions.Normal(torch.tensor(means), torch.tensor(stds)), 1),
     )
-    assert_allclose(mixture_log_prob(torch.tensor(z), torch.tensor(means), torch.tensor(stds)).numpy(), mixture.log_prob(torch.tensor(z)).numpy(), rtol=1e-10)
+    ours = mixture_log_prob(torch.tensor(z), torch.tensor(means), torch.tensor(stds))
+    assert_allclose(ours.numpy(), mixture.log_prob(torch.tensor(z)).numpy(), rtol=1e-10)
 
 
 @pytest.mark.parametrize("dim", [2, 4])
