@@ -124,7 +124,7 @@ class MLP(nn.Module):
         if not self.fp32_output:
             return self.output(h)
         with torch.autocast(device_type=h.device.type, enabled=False):
-            return self.output(h.float())
+            return self.output(h.to(self.output.weight.dtype))
 
 
 def _linear(in_dim: int, out_dim: int, spectral_norm: bool) -> nn.Linear:

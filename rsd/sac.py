@@ -22,6 +22,20 @@ from rsd.methods.base import adam, effective_grad_clip, finalize_metrics, gradie
 from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, tanh_normal_log_prob
 
 
+def soft_target(
+    rewards: Tensor,
+    dones: Tensor,
+    target_q1: Tensor,
+    target_q2: Tensor,
+    next_log_pi: Tensor,
+    alpha: Tensor,
+    gamma: float,
+) -> Tensor:
+    """y = r + (1 − done)·γ·(min(Q̄1, Q̄2)(s′, a′) − α·log π(a′|s′)); ``done`` is 1 on every path's last step
+    (time limit treated as terminal, SPEC §3), so the final transition never bootstraps."""
+    return rewards + (torch.minimum(target_q1, target_q2) - alpha * next_log_pi) * gamma * (1.0 - dones)
+
+
 def estimate_value(
     policy: TanhGaussianPolicy,
     q: TwinQ,
@@ -123,8 +137,7 @@ class SAC:
             with self._autocast():
                 next_actions, next_log_pi = self.policy.sample(x_next)
                 tq1, tq2 = self.q_target(x_next, next_actions)
-            soft_next = (torch.minimum(tq1, tq2) - alpha * next_log_pi) * self.gamma
-            target = rewards + soft_next * (1.0 - batch.dones)
+            target = soft_target(rewards, batch.dones, tq1, tq2, next_log_pi, alpha, self.gamma)
         with self._autocast():
             q1, q2 = self.q(x, batch.actions)
         loss_q = 0.5 * F.mse_loss(q1, target) + 0.5 * F.mse_loss(q2, target)
