@@ -8,9 +8,9 @@ Initialisation and clamps follow the authors' garage modules:
 * φ: relu, xavier-uniform everywhere, an independent std network (init std 1, min std 1e-6), optional
   spectral normalisation of every linear layer (LSD).
 
-Mixed precision: callers wrap forwards in :func:`autocast`; every network's *output* layer runs in fp32
-(``fp32_output``) because φ(s′) − φ(s) and TD errors lose their meaning at bf16 resolution, and the output
-layers are a negligible share of the FLOPs.
+Mixed precision: callers wrap forwards in :func:`autocast`; the *output* layers of φ, Q (and DADS's skill
+dynamics) run in fp32 (``fp32_output``) because φ(s′) − φ(s) and TD errors lose their meaning at bf16
+resolution; the policy head runs in bf16 and its outputs are cast to fp32 before any distribution maths.
 """
 
 from __future__ import annotations
@@ -55,6 +55,9 @@ class SpectralLinear(nn.Linear):
     :class:`rsd.methods.lsd.LSD`).
     """
 
+    _u: Tensor
+    _v: Tensor
+
     def __init__(self, in_features: int, out_features: int, power_iterations: int = 1, eps: float = 1e-12):
         super().__init__(in_features, out_features)
         self.power_iterations = power_iterations
@@ -98,15 +101,14 @@ class MLP(nn.Module):
     ):
         super().__init__()
         sizes = [in_dim] + [hidden_dim] * hidden_layers
-        self.hidden = nn.ModuleList(
-            _linear(sizes[i], sizes[i + 1], spectral_norm) for i in range(hidden_layers)
-        )
+        hidden = [_linear(sizes[i], sizes[i + 1], spectral_norm) for i in range(hidden_layers)]
+        for layer in hidden:
+            hidden_init(layer.weight)
+            nn.init.zeros_(layer.bias)
+        self.hidden = nn.ModuleList(hidden)
         self.output = _linear(sizes[-1], out_dim, spectral_norm)
         self.activation = activation
         self.fp32_output = fp32_output
-        for layer in self.hidden:
-            hidden_init(layer.weight)
-            nn.init.zeros_(layer.bias)
         if output_init is not None:
             output_init(self.output.weight)
         nn.init.zeros_(self.output.bias)
@@ -125,6 +127,10 @@ class MLP(nn.Module):
             return self.output(h)
         with torch.autocast(device_type=h.device.type, enabled=False):
             return self.output(h.to(self.output.weight.dtype))
+
+
+def _at_least_fp32(t: Tensor) -> Tensor:
+    return t.float() if t.dtype in (torch.bfloat16, torch.float16) else t
 
 
 def _linear(in_dim: int, out_dim: int, spectral_norm: bool) -> nn.Linear:
@@ -165,6 +171,9 @@ class TanhGaussianPolicy(nn.Module):
             torch.tanh,
             nn.init.xavier_uniform_,
             output_init=None,
+            # bf16 rounding of the action mean/log-std (2^-9 relative) is harmless, unlike for φ and Q, and
+            # the fp32 head costs ~6 % of a bf16 SAC step at 2×1024.
+            fp32_output=False,
         )
         # The authors have two separate heads; initialise each half with its own fan (H → A) so the fused
         # layer starts exactly as the two heads would (mean bias 0, log-std bias log(init_std = 1) = 0).
@@ -174,7 +183,7 @@ class TanhGaussianPolicy(nn.Module):
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(mean, clamped log-std) of the pre-tanh Gaussian, fp32."""
-        out = self.net(x)
+        out = _at_least_fp32(self.net(x))
         mean, log_std = out.split(self.action_dim, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
