@@ -22,6 +22,20 @@ from rsd.methods.base import adam, effective_grad_clip, finalize_metrics, gradie
 from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, tanh_normal_log_prob
 
 
+def soft_target(
+    rewards: Tensor,
+    dones: Tensor,
+    target_q1: Tensor,
+    target_q2: Tensor,
+    next_log_pi: Tensor,
+    alpha: Tensor,
+    gamma: float,
+) -> Tensor:
+    """y = r + (1 − done)·γ·(min(Q̄1, Q̄2)(s′, a′) − α·log π(a′|s′)); ``done`` is 1 on every path's last step
+    (time limit treated as terminal, SPEC §3), so the final transition never bootstraps."""
+    return rewards + (torch.minimum(target_q1, target_q2) - alpha * next_log_pi) * gamma * (1.0 - dones)
+
+
 def estimate_value(
     policy: TanhGaussianPolicy,
     q: TwinQ,
@@ -78,9 +92,9 @@ class SAC:
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
         self.grad_clip = effective_grad_clip(cfg)
-        self._q_params = list(self.q.parameters())
-        self._q_target_params = list(self.q_target.parameters())
-        self._pi_params = list(self.policy.parameters())
+        self._q_params: list[Tensor] = list(self.q.parameters())
+        self._q_target_params: list[Tensor] = list(self.q_target.parameters())
+        self._pi_params: list[Tensor] = list(self.policy.parameters())
         self.opt_q = adam(self._q_params, cfg.lr_q)
         self.opt_pi = adam(self._pi_params, cfg.lr_policy)
         self.opt_alpha = adam([self.log_alpha], cfg.lr_alpha)
@@ -123,8 +137,7 @@ class SAC:
             with self._autocast():
                 next_actions, next_log_pi = self.policy.sample(x_next)
                 tq1, tq2 = self.q_target(x_next, next_actions)
-            soft_next = (torch.minimum(tq1, tq2) - alpha * next_log_pi) * self.gamma
-            target = rewards + soft_next * (1.0 - batch.dones)
+            target = soft_target(rewards, batch.dones, tq1, tq2, next_log_pi, alpha, self.gamma)
         with self._autocast():
             q1, q2 = self.q(x, batch.actions)
         loss_q = 0.5 * F.mse_loss(q1, target) + 0.5 * F.mse_loss(q2, target)
