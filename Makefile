@@ -31,7 +31,7 @@ build: $(DEPS_STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet
 
 run: setup
-	$(VENV)/bin/rsd smoke
+	$(VENV)/bin/rsd train --env pointmaze-large --method rsd
 
 test-rust:
 	cargo test --quiet

@@ -8,4 +8,15 @@ from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer
 
 __version__ = "0.1.0"
 
-__all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__"]
+__all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "train"]
+
+
+def train(config, resume_dir=None):  # type: ignore[no-untyped-def]
+    """Train `config` (an `rsd.config.TrainConfig`, e.g. from `rsd.config.make_config`) and return
+    the run folder; with `resume_dir`, continue that run from its newest valid checkpoint.
+
+    The CLI's `rsd train` is a thin layer over this. Imported lazily so that `import rsd` stays light.
+    """
+    from rsd.trainer import train as _train
+
+    return _train(config, resume_dir)

@@ -110,7 +110,8 @@ def test_train_builds_the_config_and_prints_the_run_folder(tmp_path, capsys, fak
     assert (cfg.preset, cfg.seed, cfg.total_env_steps, cfg.precision) == ("paper", 3, 1_000_000, "bf16")
     assert (cfg.batch_size, cfg.kl_mode, cfg.lsd_spectral_norm) == (512, "mc", False)
     assert cfg.gen_kl_weight == 5.0 and cfg.skill_dim == 2  # paper preset, resolved auto value
-    run_dir = Path(out.strip())
+    assert out.startswith("run folder: ")
+    run_dir = Path(out.strip().removeprefix("run folder: "))
     assert run_dir.parent == tmp_path and (run_dir / "config.json").is_file()
 
 
@@ -147,7 +148,7 @@ def test_resume_uses_the_stored_config(existing_run, capsys, fake_train):
     assert cfg.method == "metra" and cfg.seed == 5 and cfg.dual_lambda_init == 30.0
     assert cfg.total_env_steps == 2_000_000 and cfg.checkpoint_every == 7
     assert C.config_hash(cfg) == existing_run.config_hash
-    assert out.strip() == str(existing_run.path)
+    assert out.strip() == f"run folder: {existing_run.path}"
 
 
 @pytest.mark.parametrize(
