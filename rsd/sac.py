@@ -109,6 +109,10 @@ class SAC:
         with self._autocast():
             return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
 
+    def __call__(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
+        """:meth:`act`, so that a SAC is an ``rsd.collect.Policy``."""
+        return self.act(obs, skills, deterministic)
+
     def update(self, batch: Batch, rewards: Tensor) -> dict[str, float]:
         """One SAC iteration on ``batch`` with intrinsic ``rewards`` [B]; metrics as Python floats."""
         x = torch.cat([batch.obs, batch.skills], dim=-1)

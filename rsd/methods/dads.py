@@ -74,6 +74,7 @@ class DADS(Method):
             "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
         )
         self.sd_params = list(self.skill_dynamics.parameters())
+        # The authors give the skill dynamics the φ learning rate (--lr_te).
         self.optimizers["skill_dynamics"] = adam(self.sd_params, cfg.lr_phi)
         self.n_alt = int(cfg.dads_alt_skills)
 
