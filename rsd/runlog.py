@@ -360,6 +360,9 @@ class Progress:
         self.grad_steps = initial_grad_steps
         self.epoch: int | None = None
         self.cover: float | None = None
+        #: seconds between plain progress lines when the output is not a terminal
+        self.line_every_s = 30.0
+        self._last_line = clock()
         self._file = file if file is not None else sys.stderr
         self.bar = tqdm(
             total=total_env_steps,
@@ -390,6 +393,11 @@ class Progress:
         if cover is not None:
             self.cover = cover
         self.bar.set_postfix(self.postfix(), refresh=True)
+        if self.bar.disable and self._clock() - self._last_line >= self.line_every_s:
+            # Not a terminal (a log file, CI): tqdm stays silent, so print a plain line now and then.
+            self._last_line = self._clock()
+            fields = " ".join(f"{k} {v}" for k, v in self.postfix().items())
+            print(f"env steps {env_steps:,}/{self.bar.total:,} {fields}", file=self._file, flush=True)
 
     def summary(self, line: str) -> None:
         """Print one line (e.g. an evaluation summary) above the bar without breaking it."""

@@ -207,3 +207,15 @@ def test_progress_reports_rates_and_cover():
 def test_format_summary():
     line = runlog.format_summary(50, 240000, {"cover": 31, "fd": 1.23456, "skip": None})
     assert line == "epoch 50 | 240,000 steps | cover 31 | fd 1.235"
+
+
+def test_progress_prints_plain_lines_when_not_a_terminal():
+    import io
+
+    out = io.StringIO()  # not a tty: tqdm disables its bar
+    progress = runlog.Progress(total_env_steps=9600, file=out)
+    progress.line_every_s = 0.0
+    progress.update(env_steps=4800, epoch=1, grad_steps=150, cover=12)
+    progress.close()
+    text = out.getvalue()
+    assert "env steps 4,800/9,600" in text and "epoch 1" in text and "cover 12" in text
