@@ -69,6 +69,13 @@ class TrainConfig:
     precision: str = _f(
         "fp32", "fp32 | bf16 (autocast around forward passes; φ's output layer and losses stay fp32)", "run"
     )
+    bf16_representation: bool = _f(
+        False,
+        "with precision bf16, run the representation nets (φ; DIAYN's q, DADS's skill dynamics) in bf16 too. "
+        "Off by default: bf16 hidden features blur φ(s')−φ(s) at the 1/T step size RSD's constraint works at "
+        "(RSD reached CoverCoords 31 vs 43 in fp32 after 60 cpu-preset epochs with it on); policy and Q stay bf16",
+        "run",
+    )
     out: str = _f("runs", "folder under which the run folder {env}__{method}__{seed}__{time} is created", "run")
     total_env_steps: int = _f(
         CPU_TOTAL_ENV_STEPS, "length of the run in environment steps (--steps; SPEC §3: authors 9.6e7)", "run"

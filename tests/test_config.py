@@ -14,7 +14,8 @@ from rsd.config import ConfigError, TrainConfig
 DESIGN_FIELDS = {
     # name: (type, default) exactly as in the training design
     "env": (str, "pointmaze-large"), "method": (str, "rsd"), "preset": (str, "cpu"), "seed": (int, 0),
-    "device": (str, "cpu"), "precision": (str, "fp32"), "out": (str, "runs"), "tensorboard": (bool, False),
+    "device": (str, "cpu"), "precision": (str, "fp32"), "bf16_representation": (bool, False),
+    "out": (str, "runs"), "tensorboard": (bool, False),
     "torch_threads": (int, 0), "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
     "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0),

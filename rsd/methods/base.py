@@ -143,7 +143,9 @@ class Method(abc.ABC):
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
 
     def autocast(self) -> AbstractContextManager[object]:
-        return autocast(self.cfg.precision, self.device)
+        """bf16 autocast for the representation nets only with `bf16_representation` (see its doc)."""
+        bf16 = self.cfg.precision == "bf16" and getattr(self.cfg, "bf16_representation", False)
+        return autocast("bf16" if bf16 else "fp32", self.device)
 
     @abc.abstractmethod
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
