@@ -150,9 +150,15 @@ class Trainer:
     # ---------------------------------------------------------------- evaluation
     def evaluate(self) -> dict[str, float]:
         t = time.perf_counter()
-        with Collector.make(self.cfg.env, self.cfg.trajectories_per_epoch, seed=stream_seed(self.cfg.seed, EVAL_STREAM),
-                            max_episode_steps=self.cfg.max_path_length, device=self.device) as eval_collector:
-            result = cover_coords(eval_collector, self.agent.act, self.skill_dim, seed=stream_seed(self.cfg.seed, EVAL_STREAM))
+        # Evaluation samples actions from torch's global generator: fork it so that evaluating (or
+        # not, or at another frequency) leaves the training streams exactly as they were.
+        devices = [self.device] if self.device.type == "cuda" else []
+        seed = stream_seed(self.cfg.seed, EVAL_STREAM)
+        with torch.random.fork_rng(devices=devices), Collector.make(
+            self.cfg.env, self.cfg.trajectories_per_epoch, seed=seed,
+            max_episode_steps=self.cfg.max_path_length, device=self.device,
+        ) as eval_collector:
+            result = cover_coords(eval_collector, self.agent.act, self.skill_dim, seed=seed)
         self.last_cover = result.cover_coords
         return {"eval_cover_coords": float(result.cover_coords), "time_eval": time.perf_counter() - t}
 
