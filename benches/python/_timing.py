@@ -6,15 +6,27 @@ import time
 from typing import Callable
 
 
-def median_us(fn: Callable[[], object], repeats: int = 200, warmup: int = 10) -> float:
-    """Median wall time of `fn()` in microseconds (medians resist the noise of a shared machine)."""
-    for _ in range(warmup):
-        fn()
+def median_us(fn: Callable[[], object], repeats: int = 15, min_batch_s: float = 0.02) -> float:
+    """Median wall time of one call of `fn` in microseconds.
+
+    Each repeat times a batch of calls lasting at least `min_batch_s`, so short calls are not
+    dominated by the timer; the median resists the noise of a shared machine.
+    """
+    fn()
+    calls = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        if time.perf_counter() - t0 >= min_batch_s:
+            break
+        calls *= 2
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+        for _ in range(calls):
+            fn()
+        times.append((time.perf_counter() - t0) / calls)
     times.sort()
     return times[len(times) // 2] * 1e6
 

@@ -9,39 +9,19 @@ ratios are comparable even on a noisy shared machine. Build with `maturin develo
 
 from __future__ import annotations
 
-import statistics
-import time
-from typing import Callable
+import os
+import sys
 
 import numpy as np
 import torch
 
-from rsd._core import Population
+sys.path.insert(0, os.path.dirname(__file__))
+from _timing import median_us  # noqa: E402
+
+from rsd._core import Population  # noqa: E402
 
 N = 1024
 K = 20
-REPEATS = 15
-MIN_BATCH_S = 0.02
-
-
-def median_us(fn: Callable[[], object]) -> float:
-    """Median wall time of one call in µs; each repeat times a batch of calls lasting >= MIN_BATCH_S."""
-    fn()
-    calls = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        if time.perf_counter() - t0 >= MIN_BATCH_S:
-            break
-        calls *= 2
-    times = []
-    for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        times.append((time.perf_counter() - t0) / calls)
-    return statistics.median(times) * 1e6
 
 
 def numpy_log_prob(z: np.ndarray, means: np.ndarray, stds: np.ndarray, weights: np.ndarray) -> np.ndarray:

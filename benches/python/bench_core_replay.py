@@ -33,7 +33,7 @@ def filled_buffer(capacity: int, rng: np.random.Generator) -> TransitionBuffer:
 def run(capacity: int = 1_000_000, batch: int = 1024) -> list[dict]:
     rng = np.random.default_rng(0)
     buf = filled_buffer(capacity, rng)
-    ours = median_us(lambda: buf.sample(batch), repeats=500)
+    ours = median_us(lambda: buf.sample(batch))
 
     # numpy: one array per column, fancy indexing (SB3's layout).
     cols = {k: rng.standard_normal((capacity, w), dtype=np.float32)
@@ -62,10 +62,10 @@ def run(capacity: int = 1_000_000, batch: int = 1024) -> list[dict]:
     rows = [row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(numpy_fancy), "numpy fancy indexing")]
     rows.append(row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(numpy_take), "numpy take(out=), preallocated"))
     threads = torch.get_num_threads()
-    rows.append(row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(torch_packed, repeats=500),
+    rows.append(row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(torch_packed),
                     f"torch packed index_select ({threads} thr)"))
     torch.set_num_threads(1)
-    rows.append(row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(torch_packed, repeats=500),
+    rows.append(row(f"sample({batch}) @ {capacity:,}, obs {OBS}", ours, median_us(torch_packed),
                     "torch packed index_select (1 thr)"))
     torch.set_num_threads(threads)
 
