@@ -4,6 +4,9 @@
     rsd version      print the package and core versions
     rsd train        train one agent (rsd.trainer.train); `rsd train --help` lists every setting
     rsd config show  print a resolved configuration with the documentation of every field
+    rsd eval         evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures (rsd.evaluate)
+    rsd analyze      tables and curves over many run folders (rsd.analysis; polars, no torch)
+    rsd sweep        many runs: envs × methods × seeds, locally or through Ray (rsd.sweep)
 
 Bad arguments or settings print a message on stderr and exit with code 2 before anything is written.
 """
@@ -22,6 +25,14 @@ from rsd import config as config_mod
 from rsd.config import ConfigError, TrainConfig
 
 EXIT_USAGE = 2
+
+#: Subcommands that live in their own module: name → module with ``add_parser(sub)`` and ``run(args) -> int``.
+#: Those modules import their heavy dependencies inside ``run`` so that building the parser stays fast.
+COMMAND_MODULES = {
+    "eval": "rsd.cli_eval",
+    "analyze": "rsd.cli_analyze",
+    "sweep": "rsd.cli_sweep",
+}
 
 TRAIN_EXAMPLES = """\
 examples:
@@ -59,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("version", help="print versions")
     _add_train(sub)
     _add_config(sub)
+    for module in COMMAND_MODULES.values():
+        try:
+            importlib.import_module(module).add_parser(sub)
+        except ModuleNotFoundError as e:
+            if e.name != module:
+                raise
     return parser
 
 
@@ -238,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_train(args)
         if args.command == "config" and args.config_command == "show":
             return cmd_config_show(args)
+        if args.command in COMMAND_MODULES:
+            return int(importlib.import_module(COMMAND_MODULES[args.command]).run(args))
     except _user_errors() as e:
         print(f"rsd: error: {e}", file=sys.stderr)
         return EXIT_USAGE

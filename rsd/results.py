@@ -1,0 +1,66 @@
+"""What a run folder holds for analysis: file names and the columns of the evaluation tables.
+
+This module imports neither torch nor the Rust core, so `rsd analyze` stays light. It is the contract
+between the writers (`rsd.trainer`, `rsd.evaluate`) and the readers (`rsd.analysis`, `rsd.plots`).
+
+Files of one run folder (see also `rsd.runlog`)::
+
+    config.json        {"rsd_version", "torch_version", "config_hash", "created", "config": {...TrainConfig}}
+    metrics.parquet    one row per epoch (columns below); evaluation columns only on evaluation epochs
+    eval.parquet       written by `rsd eval`: one row per evaluated trajectory (CoverCoords) or goal (zero-shot)
+    population.parquet RSD only: the population P_z after every stage boundary (one row per member)
+    pictures/          PNG files
+
+metrics.parquet columns used by analysis
+    epoch (int, from 0), env_steps (int, after the epoch), wall_time (s since the run began),
+    eval_cover_coords_authors / eval_cover_coords_metra (CoverCoords of the periodic evaluation, by
+    protocol; null on epochs without evaluation), and for RSD (null where not computed that epoch):
+    regret_mean, population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
+    gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended).
+
+eval.parquet columns
+    common:  run (folder name), env, method, seed, epoch (checkpoint epoch: epochs trained), env_steps,
+             task ("cover" | "goal"), protocol, index (trajectory or goal number), evaluated_at (ISO time)
+    cover:   protocol "authors" | "metra"; skill (list of float); cell_x, cell_y (list of int: the
+             distinct floor cells this trajectory visited, initial state excluded); final_x, final_y.
+             CoverCoords of an evaluation = number of distinct (cell_x, cell_y) pairs over its rows.
+    goal:    protocol = the zero-shot variant ("rsd", "metra-f", "metra-d", "lsd-f", "lsd-d", "diayn",
+             "dads"); goal_x, goal_y, final_distance (native units), success (bool), arrival_step (int,
+             null when never within the threshold), threshold, success_rule ("early-stop" |
+             "final-distance"), final_x, final_y.
+             FD = mean final_distance, AR = mean success over the rows of one evaluation.
+    Columns of the other task are null. One evaluation = the rows sharing (run, epoch, task, protocol,
+    success_rule); re-evaluating replaces those rows.
+
+population.parquet columns
+    epoch, env_steps, member (id), weight, mean (list of float), std (list of float)
+"""
+
+from __future__ import annotations
+
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.parquet"
+EVAL_FILE = "eval.parquet"
+POPULATION_FILE = "population.parquet"
+PICTURES_DIR = "pictures"
+
+COVER_PROTOCOLS = ("authors", "metra")
+GOAL_PROTOCOLS = ("rsd", "metra-f", "metra-d", "lsd-f", "lsd-d", "diayn", "dads")
+SUCCESS_RULES = ("early-stop", "final-distance")
+
+
+def cover_column(protocol: str) -> str:
+    """The metrics.parquet column of the periodic CoverCoords under `protocol`."""
+    if protocol not in COVER_PROTOCOLS:
+        raise ValueError(f"unknown CoverCoords protocol {protocol!r}; valid: {', '.join(COVER_PROTOCOLS)}")
+    return f"eval_cover_coords_{protocol}"
+
+
+#: Columns common to every eval.parquet row, then those of each task (the other task's are null).
+EVAL_COMMON_COLUMNS = ("run", "env", "method", "seed", "epoch", "env_steps", "task", "protocol", "index",
+                       "evaluated_at")
+EVAL_COVER_COLUMNS = ("skill", "cell_x", "cell_y", "final_x", "final_y")
+EVAL_GOAL_COLUMNS = ("goal_x", "goal_y", "final_distance", "success", "arrival_step", "threshold",
+                     "success_rule", "final_x", "final_y")
+#: The key of one evaluation inside eval.parquet.
+EVAL_KEY = ("run", "epoch", "task", "protocol", "success_rule")
