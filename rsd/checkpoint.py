@@ -217,8 +217,12 @@ def verify_checkpoint(
     expected_config: dict[str, Any] | config_mod.TrainConfig | None = None,
     check_hashes: bool = True,
     allow_version_mismatch: bool = False,
+    files: tuple[str, ...] = (STATE_FILE, REPLAY_FILE),
 ) -> dict[str, Any]:
-    """Check a checkpoint folder without loading it; returns its manifest or raises CheckpointError."""
+    """Check a checkpoint folder without loading it; returns its manifest or raises CheckpointError.
+
+    ``files`` are the files whose presence, size and hash are checked (evaluation reads only the state).
+    """
     import rsd
 
     path = Path(path)
@@ -232,7 +236,7 @@ def verify_checkpoint(
         raise CheckpointError(
             f"{path / MANIFEST_FILE}: written by rsd {manifest.get('rsd_version')}, this is rsd {rsd.__version__}"
         )
-    for name in (STATE_FILE, REPLAY_FILE):
+    for name in files:
         file = path / name
         entry = manifest["files"][name]
         if not file.is_file():
@@ -254,15 +258,21 @@ def load_checkpoint(
     expected_config: dict[str, Any] | config_mod.TrainConfig | None = None,
     map_location: Any = "cpu",
     allow_version_mismatch: bool = False,
+    with_replay: bool = True,
 ) -> tuple[dict[str, Any], Any]:
-    """``(torch_state, TransitionBuffer)`` from a verified checkpoint; CheckpointError says which file and why."""
+    """``(torch_state, TransitionBuffer)`` from a verified checkpoint; CheckpointError says which file and why.
+
+    ``with_replay=False`` neither checks nor loads the replay buffer and returns ``(state, None)``: evaluation
+    needs only the networks, and the buffer can be gigabytes.
+    """
     import torch
 
     from rsd import _core
 
     path = Path(path)
     verify_checkpoint(
-        path, config_hash, expected_config=expected_config, allow_version_mismatch=allow_version_mismatch
+        path, config_hash, expected_config=expected_config, allow_version_mismatch=allow_version_mismatch,
+        files=(STATE_FILE, REPLAY_FILE) if with_replay else (STATE_FILE,),
     )
     try:
         state = torch.load(path / STATE_FILE, map_location=map_location, weights_only=True)
@@ -270,6 +280,8 @@ def load_checkpoint(
         raise CheckpointError(f"{path / STATE_FILE}: cannot be loaded ({type(e).__name__}: {e})") from None
     if not isinstance(state, dict):
         raise CheckpointError(f"{path / STATE_FILE}: holds a {type(state).__name__}, expected a dict")
+    if not with_replay:
+        return state, None
     try:
         replay = _core.TransitionBuffer.load(str(path / REPLAY_FILE))
     except ValueError as e:

@@ -28,6 +28,8 @@ import typing
 from dataclasses import dataclass
 from typing import Any
 
+from rsd.results import COVER_PROTOCOLS, SUCCESS_RULES
+
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
 PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
@@ -38,7 +40,8 @@ FALLBACK_ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "ant
 
 #: Fields that may change between a run and its resumption; every other field enters :func:`config_hash`.
 RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(
-    {"total_env_steps", "out", "device", "tensorboard", "checkpoint_every", "eval_every", "torch_threads"}
+    {"total_env_steps", "out", "device", "tensorboard", "checkpoint_every", "eval_every", "torch_threads",
+     "eval_protocols", "eval_zero_shot", "eval_success_rule", "eval_pictures"}
 )
 
 #: One epoch of the cpu preset on pointmaze at 2×256 / batch 256 costs about 2.5 s on the 2-core
@@ -83,6 +86,15 @@ class TrainConfig:
     tensorboard: bool = _f(False, "also write TensorBoard event files (needs the tensorboard package)", "run")
     checkpoint_every: int = _f(20, "epochs between checkpoints (the last 3 are kept)", "run")
     eval_every: int = _f(50, "epochs between evaluations (CoverCoords etc., SPEC §8.1: 500); 0 = off", "run")
+    eval_protocols: str = _f(
+        "authors", "CoverCoords protocols of the periodic evaluation, comma-separated: authors (100 U[-1,1]^d "
+        "skills, stochastic) | metra (48 prior skills, deterministic) (SPEC §8.1, §15.13)", "run"
+    )
+    eval_zero_shot: bool = _f(False, "the periodic evaluation also runs zero-shot goal reaching (mazes; SPEC §8.2)", "run")
+    eval_success_rule: str = _f(
+        "early-stop", "zero-shot success rule: early-stop (authors' iod code) | final-distance (SPEC §15.10)", "run"
+    )
+    eval_pictures: bool = _f(False, "the periodic evaluation also draws its pictures into pictures/", "run")
     torch_threads: int = _f(0, "torch.set_num_threads value; 0 = torch's default", "run")
 
     # --- rollouts ---
@@ -167,6 +179,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "confidence_mode": ("chunked", "global"),
     "stage_rule": ("authors", "fixed"),
     "explore_type": ("generator", "uniform"),
+    "eval_success_rule": SUCCESS_RULES,
 }
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
@@ -288,7 +301,7 @@ def validate(cfg: TrainConfig) -> None:
         if getattr(cfg, name) < 0:
             raise ConfigError(f"{name} must be >= 0; got {getattr(cfg, name)!r}")
     _validate_ranges(cfg)
-    _validate_device(cfg.device)
+    validate_device(cfg.device)
     if not cfg.out.strip():
         raise ConfigError("out must be a non-empty folder path")
 
@@ -314,6 +327,12 @@ def _validate_ranges(cfg: TrainConfig) -> None:
             f"gen_init_std={cfg.gen_init_std!r} must lie in [gen_std_min, gen_std_max] = "
             f"[{cfg.gen_std_min!r}, {cfg.gen_std_max!r}]"
         )
+    protocols = [p.strip() for p in cfg.eval_protocols.split(",")]
+    if not protocols or any(p not in COVER_PROTOCOLS for p in protocols) or len(set(protocols)) != len(protocols):
+        raise ConfigError(
+            f"eval_protocols must be a comma-separated list of distinct {', '.join(COVER_PROTOCOLS)}; "
+            f"got {cfg.eval_protocols!r}"
+        )
     if cfg.batch_size > cfg.buffer_size:
         raise ConfigError(f"batch_size ({cfg.batch_size}) must not exceed buffer_size ({cfg.buffer_size})")
     if cfg.min_buffer_size > cfg.buffer_size:
@@ -328,7 +347,8 @@ def _validate_ranges(cfg: TrainConfig) -> None:
         )
 
 
-def _validate_device(device: str) -> None:
+def validate_device(device: str) -> None:
+    """ConfigError unless ``device`` is cpu, or a CUDA device that exists."""
     if device == "cpu":
         return
     head, _, index = device.partition(":")

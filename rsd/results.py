@@ -8,7 +8,7 @@ Files of one run folder (see also `rsd.runlog`)::
     config.json        {"rsd_version", "torch_version", "config_hash", "created", "config": {...TrainConfig}}
     metrics.parquet    one row per epoch (columns below); evaluation columns only on evaluation epochs
     eval.parquet       written by `rsd eval`: one row per evaluated trajectory (CoverCoords) or goal (zero-shot)
-    population.parquet RSD only: the population P_z after every stage boundary (one row per member)
+    population.parquet RSD only: the population P_z at each evaluated epoch (one row per member)
     pictures/          PNG files
 
 metrics.parquet columns used by analysis
@@ -33,7 +33,8 @@ eval.parquet columns
     success_rule); re-evaluating replaces those rows.
 
 population.parquet columns
-    epoch, env_steps, member (id), weight, mean (list of float), std (list of float)
+    run, epoch, env_steps, member (id), weight, mean (list of float), std (list of float); written at every
+    evaluation of an RSD run (periodic or `rsd eval`), one block of rows per evaluated epoch
 """
 
 from __future__ import annotations
@@ -64,3 +65,25 @@ EVAL_GOAL_COLUMNS = ("goal_x", "goal_y", "final_distance", "success", "arrival_s
                      "success_rule", "final_x", "final_y")
 #: The key of one evaluation inside eval.parquet.
 EVAL_KEY = ("run", "epoch", "task", "protocol", "success_rule")
+
+
+def eval_schema() -> dict[str, object]:
+    """The polars schema of eval.parquet (one frame holds both tasks; the other task's columns are null)."""
+    import polars as pl
+
+    return {
+        "run": pl.String, "env": pl.String, "method": pl.String, "seed": pl.Int64, "epoch": pl.Int64,
+        "env_steps": pl.Int64, "task": pl.String, "protocol": pl.String, "index": pl.Int64,
+        "evaluated_at": pl.String,
+        "skill": pl.List(pl.Float64), "cell_x": pl.List(pl.Int64), "cell_y": pl.List(pl.Int64),
+        "goal_x": pl.Float64, "goal_y": pl.Float64, "final_distance": pl.Float64, "success": pl.Boolean,
+        "arrival_step": pl.Int64, "threshold": pl.Float64, "success_rule": pl.String,
+        "final_x": pl.Float64, "final_y": pl.Float64,
+    }
+
+
+def population_schema() -> dict[str, object]:
+    import polars as pl
+
+    return {"run": pl.String, "epoch": pl.Int64, "env_steps": pl.Int64, "member": pl.Int64, "weight": pl.Float64,
+            "mean": pl.List(pl.Float64), "std": pl.List(pl.Float64)}

@@ -30,7 +30,9 @@ from rsd.checkpoint import latest_valid_checkpoint, load_checkpoint, save_checkp
 from rsd.collect import Collector
 from rsd.config import TrainConfig, config_hash, resolve, validate
 from rsd.envs import make_env
-from rsd.evaluate import cover_coords
+from rsd.eval_run import EvalRequest, drop_rows_after, evaluate_agent
+from rsd.eval_run import store as store_evaluation
+from rsd.results import EVAL_FILE, POPULATION_FILE
 from rsd.generator import SkillGenerator
 from rsd.methods import make_method
 from rsd.runlog import Progress, RunDir, TensorBoardLog
@@ -85,6 +87,7 @@ class Trainer:
         self.wall_time_before = 0.0  # wall time of the run before this process (resume)
         self.wall_time = 0.0  # wall time at the last epoch
         self.last_cover: int | None = None
+        self.last_eval_summary = ""
 
     # ---------------------------------------------------------------- one epoch
     def regret(self, z: torch.Tensor) -> torch.Tensor:
@@ -149,18 +152,23 @@ class Trainer:
 
     # ---------------------------------------------------------------- evaluation
     def evaluate(self) -> dict[str, float]:
-        t = time.perf_counter()
-        # Evaluation samples actions from torch's global generator: fork it so that evaluating (or
-        # not, or at another frequency) leaves the training streams exactly as they were.
-        devices = [self.device] if self.device.type == "cuda" else []
-        seed = stream_seed(self.cfg.seed, EVAL_STREAM)
-        with torch.random.fork_rng(devices=devices), Collector.make(
-            self.cfg.env, self.cfg.trajectories_per_epoch, seed=seed,
-            max_episode_steps=self.cfg.max_path_length, device=self.device,
-        ) as eval_collector:
-            result = cover_coords(eval_collector, self.agent.act, self.skill_dim, seed=seed)
-        self.last_cover = result.cover_coords
-        return {"eval_cover_coords": float(result.cover_coords), "time_eval": time.perf_counter() - t}
+        """The periodic evaluation (`rsd.eval_run.evaluate_agent`): its rows go to eval.parquet (and
+        population.parquet for RSD), its aggregates to this epoch's metrics row. It runs inside a forked torch
+        RNG on its own seeded envs, so evaluating (or not, or at another frequency) never changes training."""
+        cfg = self.cfg
+        request = EvalRequest(protocols=[p.strip() for p in cfg.eval_protocols.split(",")],
+                              zero_shot=cfg.eval_zero_shot, success_rule=cfg.eval_success_rule,
+                              seed=stream_seed(cfg.seed, EVAL_STREAM))
+        outcome = evaluate_agent(cfg, self.method, self.agent, request, epoch=self.epoch, env_steps=self.env_steps,
+                                 generator=self.generator)
+        store_evaluation(self.run_dir.path, cfg, outcome)
+        if cfg.eval_pictures:
+            from rsd.pictures import draw_evaluation
+
+            draw_evaluation(self.run_dir.path, cfg, self.method, outcome)
+        self.last_cover = outcome.covers[0].cover_coords
+        self.last_eval_summary = outcome.summary()
+        return {**outcome.metrics(), "time_eval": outcome.seconds}
 
     # ---------------------------------------------------------------- checkpoints
     def state(self) -> dict[str, Any]:
@@ -229,8 +237,7 @@ class Trainer:
                 self.epoch += 1
                 if cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs):
                     row.update(self.evaluate())
-                    progress.summary(f"epoch {self.epoch}: env steps {self.env_steps:,}, "
-                                     f"CoverCoords {self.last_cover} (authors protocol)")
+                    progress.summary(self.last_eval_summary)
                 row["time_epoch"] = time.perf_counter() - t0
                 row["wall_time"] = self.wall_time = self.wall_time_before + time.perf_counter() - started
                 bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
@@ -287,11 +294,13 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None) -> Path:
                                             map_location=trainer.device)
             trainer.load_state(state, buffer)
             trainer.metrics.truncate_after(trainer.epoch - 1)  # rows of the epochs the checkpoint holds
+            for name in (EVAL_FILE, POPULATION_FILE):  # evaluations after the checkpoint are redone
+                drop_rows_after(run.path / name, trainer.epoch)
             print(f"resuming {run.path} from epoch {trainer.epoch}")
         else:
             trainer.metrics.truncate_after(-1)
             print(f"no valid checkpoint in {run.path}; starting from epoch 0")
     trainer.run(epochs_for(cfg))
-    if trainer.last_cover is not None:
-        print(f"CoverCoords (authors protocol, 100 trajectories): {trainer.last_cover}")
+    if trainer.last_eval_summary:
+        print(f"last evaluation: {trainer.last_eval_summary}")
     return run.path

@@ -16,6 +16,6 @@ def training_columns(run) -> pl.DataFrame:
 def test_evaluation_frequency_does_not_change_training(tmp_path):
     quiet = train(tiny_config(tmp_path / "a", "rsd", epochs=4, eval_every=0))
     evaluated = train(tiny_config(tmp_path / "b", "rsd", epochs=4, eval_every=1))
-    covers = pl.read_parquet(evaluated / "metrics.parquet")["eval_cover_coords"].to_list()
+    covers = pl.read_parquet(evaluated / "metrics.parquet")["eval_cover_coords_authors"].to_list()
     assert len(covers) == 4 and all(c is not None and c > 0 for c in covers)
     assert training_columns(quiet).equals(training_columns(evaluated))

@@ -46,6 +46,6 @@ def test_learns_to_cover_more_than_random(tmp_path, random_cover, method, precis
     cfg = make_config("cpu", method, "pointmaze-large", out=str(tmp_path), precision=precision,
                       total_env_steps=epochs * 4800, eval_every=epochs, checkpoint_every=epochs, seed=0)
     run = train(cfg)
-    learned = int(pl.read_parquet(run / "metrics.parquet")["eval_cover_coords"].drop_nulls()[-1])
+    learned = int(pl.read_parquet(run / "metrics.parquet")["eval_cover_coords_authors"].drop_nulls()[-1])
     print(f"{method} {precision}: CoverCoords {learned} after {epochs} epochs vs random {random_cover}")
     assert learned >= MARGIN * random_cover, (learned, random_cover)

@@ -1,0 +1,266 @@
+"""Evaluating a trained agent and storing the result in its run folder (eval.parquet, population.parquet).
+
+`evaluate_agent` is shared by the periodic evaluation inside `rsd train` and by `rsd eval`; `evaluate_run`
+loads a checkpoint (networks only, not the replay buffer) and calls it. Every evaluation samples from its
+own seeded generators inside a forked torch RNG, so evaluating never changes training.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+import torch
+
+from rsd.checkpoint import (CheckpointError, checkpoint_epoch, checkpoint_name, latest_valid_checkpoint,
+                            list_checkpoints, load_checkpoint)
+from rsd.collect import Collector
+from rsd.config import TrainConfig
+from rsd.evaluate import CoverResult, cover_coords
+from rsd.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
+                         population_schema)
+from rsd.runlog import RunDir, atomic_write
+from rsd.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
+
+#: Seeds of the evaluation streams (fixed, so every checkpoint of every run sees the same skills and goals).
+EVAL_SKILL_SEED, EVAL_ENV_SEED, EVAL_GOAL_SEED = 12345, 23456, 0
+
+
+@dataclass
+class EvalRequest:
+    """What to evaluate."""
+
+    protocols: Sequence[str] = ("authors",)
+    zero_shot: bool = True
+    success_rule: str = "early-stop"
+    goal_deterministic: bool = False
+    #: overrides the protocols' trajectory counts (tests)
+    num_trajectories: int | None = None
+    seed: int = EVAL_SKILL_SEED
+
+
+@dataclass
+class EvalOutcome:
+    epoch: int
+    env_steps: int
+    covers: list[CoverResult] = field(default_factory=list)
+    goals: list[GoalResult] = field(default_factory=list)
+    #: RSD: (member ids, means [M, d], stds [M, d], weights [M]) of P_z at this epoch
+    population: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    seconds: float = 0.0
+
+    def metrics(self) -> dict[str, float]:
+        """The metrics.parquet columns of this evaluation."""
+        row: dict[str, float] = {cover_column(c.protocol): float(c.cover_coords) for c in self.covers}
+        for g in self.goals:
+            row[f"eval_fd_{g.variant}"] = g.fd
+            row[f"eval_ar_{g.variant}"] = g.ar
+        return row
+
+    def summary(self) -> str:
+        parts = [f"CoverCoords {c.cover_coords} ({c.protocol})" for c in self.covers]
+        parts += [f"{g.variant}: FD {g.fd:.3f} AR {g.ar:.3f}" for g in self.goals]
+        return f"epoch {self.epoch} ({self.env_steps:,} env steps): " + ", ".join(parts)
+
+
+def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalRequest, *, epoch: int, env_steps: int,
+                   generator: Any = None) -> EvalOutcome:
+    """CoverCoords under each requested protocol and, on the mazes, zero-shot goals for each variant."""
+    import time
+
+    t = time.perf_counter()
+    device = torch.device(cfg.device)
+    outcome = EvalOutcome(epoch=epoch, env_steps=env_steps)
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []), Collector.make(
+        cfg.env, cfg.trajectories_per_epoch, seed=EVAL_ENV_SEED, max_episode_steps=cfg.max_path_length,
+        device=device,
+    ) as collector:
+        torch.manual_seed(request.seed)
+        for protocol in request.protocols:
+            outcome.covers.append(cover_coords(collector, agent.act, method.skill_dim, protocol=protocol,
+                                               prior=method.prior_skills, seed=request.seed,
+                                               num_trajectories=request.num_trajectories))
+        if request.zero_shot and cfg.env in THRESHOLDS:
+            for variant in variants_for(cfg.method):
+                outcome.goals.append(reach_goals(collector, agent, method, cfg.env, variant,
+                                                 success_rule=request.success_rule,
+                                                 deterministic=request.goal_deterministic,
+                                                 goal_seed=EVAL_GOAL_SEED, seed=request.seed))
+    if generator is not None:
+        members = generator.population_members()
+        if members:
+            ids = np.array([m[0] for m in members], np.int64)
+            means = np.stack([m[2] for m in members]).astype(np.float64)
+            stds = np.stack([m[3] for m in members]).astype(np.float64)
+            weights = np.asarray(generator.population_weights(), np.float64)
+            if len(weights) != len(ids) or not np.isfinite(weights).all() or weights.sum() <= 0:
+                weights = np.full(len(ids), 1.0 / len(ids))  # before the first draw: no weights yet
+            outcome.population = (ids, means, stds, weights)
+        else:
+            d = method.skill_dim
+            outcome.population = (np.zeros(0, np.int64), np.zeros((0, d)), np.zeros((0, d)), np.zeros(0))
+    outcome.seconds = time.perf_counter() - t
+    return outcome
+
+
+# ---------------------------------------------------------------- eval.parquet
+
+
+def _common(cfg: TrainConfig, run: str, outcome: EvalOutcome, task: str, protocol: str, index: int,
+            stamp: str) -> dict[str, Any]:
+    return {"run": run, "env": cfg.env, "method": cfg.method, "seed": cfg.seed, "epoch": outcome.epoch,
+            "env_steps": outcome.env_steps, "task": task, "protocol": protocol, "index": index,
+            "evaluated_at": stamp}
+
+
+def eval_rows(cfg: TrainConfig, run: str, outcome: EvalOutcome) -> pl.DataFrame:
+    """One row per evaluated trajectory (CoverCoords) and per goal (zero-shot), schema `results.eval_schema`."""
+    stamp = _dt.datetime.now().isoformat(timespec="seconds")
+    rows: list[dict[str, Any]] = []
+    for c in outcome.covers:
+        for i, cells in enumerate(c.cells):
+            rows.append({**_common(cfg, run, outcome, "cover", c.protocol, i, stamp),
+                         "skill": c.rollouts.skills[i].astype(float).tolist(),
+                         "cell_x": cells[:, 0].tolist(), "cell_y": cells[:, 1].tolist(),
+                         "final_x": float(c.rollouts.xy[i, -1, 0]), "final_y": float(c.rollouts.xy[i, -1, 1])})
+    for g in outcome.goals:
+        for i in range(len(g.goals)):
+            arrival = int(g.arrival_step[i])
+            rows.append({**_common(cfg, run, outcome, "goal", g.variant, i, stamp),
+                         "skill": g.rollouts.skills[i].astype(float).tolist(),
+                         "goal_x": float(g.goals[i, 0]), "goal_y": float(g.goals[i, 1]),
+                         "final_distance": float(g.final_distance[i]), "success": bool(g.success[i]),
+                         "arrival_step": arrival if arrival >= 0 else None, "threshold": g.threshold,
+                         "success_rule": g.success_rule,
+                         "final_x": float(g.final_xy[i, 0]), "final_y": float(g.final_xy[i, 1])})
+    return pl.DataFrame(rows, schema=eval_schema())
+
+
+def population_rows(run: str, outcome: EvalOutcome) -> pl.DataFrame:
+    schema = population_schema()
+    if outcome.population is None:
+        return pl.DataFrame(schema=schema)
+    ids, means, stds, weights = outcome.population
+    return pl.DataFrame([{"run": run, "epoch": outcome.epoch, "env_steps": outcome.env_steps, "member": int(m),
+                          "weight": float(w), "mean": mu.tolist(), "std": sd.tolist()}
+                         for m, mu, sd, w in zip(ids, means, stds, weights, strict=True)], schema=schema)
+
+
+def replace_rows(path: Path, new: pl.DataFrame, key: Sequence[str]) -> pl.DataFrame:
+    """Write ``path`` = its rows whose ``key`` does not occur in ``new``, plus ``new`` (atomically)."""
+    if path.exists():
+        try:
+            old = pl.read_parquet(path)
+        except Exception as e:  # polars raises several error types for a damaged file
+            raise CheckpointError(f"{path}: unreadable ({e}); move it away to start a new one") from None
+        keys = new.select(list(key)).unique()
+        old = old.join(keys, on=list(key), how="anti", nulls_equal=True)
+        frame = pl.concat([old, new], how="diagonal_relaxed")
+    else:
+        frame = new
+    frame = frame.sort(["epoch", *[k for k in key if k != "epoch"]], nulls_last=True, maintain_order=True)
+    atomic_write(path, frame.write_parquet)
+    return frame
+
+
+def drop_rows_after(path: Path, epoch: int) -> None:
+    """Drop the rows of epochs after ``epoch`` (a resumed run re-evaluates them)."""
+    if path.exists():
+        frame = pl.read_parquet(path)
+        kept = frame.filter(pl.col("epoch") <= epoch)
+        if kept.height != frame.height:
+            atomic_write(path, kept.write_parquet)
+
+
+def store(run_path: Path, cfg: TrainConfig, outcome: EvalOutcome) -> None:
+    run = run_path.name
+    replace_rows(run_path / EVAL_FILE, eval_rows(cfg, run, outcome), EVAL_KEY)
+    if outcome.population is not None:
+        replace_rows(run_path / POPULATION_FILE, population_rows(run, outcome), ("run", "epoch"))
+
+
+# ---------------------------------------------------------------- loading a checkpoint
+
+
+@dataclass
+class LoadedAgent:
+    run: RunDir
+    cfg: TrainConfig
+    checkpoint: Path
+    epoch: int
+    env_steps: int
+    method: Any
+    agent: Any
+    generator: Any
+
+
+def find_checkpoint(run: RunDir, epoch: int | None) -> Path:
+    """Checkpoint ``epoch`` of ``run`` (the newest valid one when None), with a message listing what exists."""
+    available = list_checkpoints(run.path)
+    if epoch is None:
+        found, reasons = latest_valid_checkpoint(run.path, run.config_hash, expected_config=run.config)
+        for reason in reasons:
+            print(reason)
+        if found is None:
+            raise CheckpointError(f"{run.path}: no valid checkpoint"
+                                  + ("" if available else " (the run has not written one yet)"))
+        return found
+    path = run.checkpoints / checkpoint_name(epoch)
+    if not path.is_dir():
+        have = ", ".join(str(checkpoint_epoch(p)) for p in available) or "none"
+        raise CheckpointError(f"{run.path}: no checkpoint at epoch {epoch} (available: {have})")
+    return path
+
+
+def load_agent(run_dir: str | Path, epoch: int | None = None, device: str | None = None) -> LoadedAgent:
+    """The networks (and RSD's generator) of a run's checkpoint, ready to act; the replay buffer is not read."""
+    import dataclasses
+
+    from rsd.generator import SkillGenerator
+    from rsd.methods import make_method
+    from rsd.sac import SAC
+    from rsd.trainer import GENERATOR_STREAM, stream_seed
+
+    run = RunDir.open(run_dir)
+    cfg = run.config if device is None else dataclasses.replace(run.config, device=device)
+    path = find_checkpoint(run, epoch)
+    state, _ = load_checkpoint(path, run.config_hash, expected_config=run.config, map_location=cfg.device,
+                               with_replay=False)
+    probe = Collector.make(cfg.env, 1, seed=0, max_episode_steps=cfg.max_path_length)
+    obs_dim, action_dim = probe.obs_dim, probe.action_dim
+    probe.close()
+    from rsd.methods.base import effective_skill_dim
+
+    skill_dim = effective_skill_dim(cfg)
+    method = make_method(cfg.method, cfg, obs_dim, action_dim, skill_dim, torch.device(cfg.device))
+    agent = SAC(cfg, obs_dim, skill_dim, action_dim, torch.device(cfg.device))
+    try:
+        method.load_state_dict(state["method"])
+        agent.load_state_dict(state["agent"])
+        generator = None
+        if cfg.method == "rsd":
+            generator = SkillGenerator(cfg, skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), cfg.device)
+            generator.load_state_dict(state["generator"])
+    except (KeyError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{path}: does not match the run's networks ({type(e).__name__}: {e})") from None
+    return LoadedAgent(run=run, cfg=cfg, checkpoint=path, epoch=int(state["epoch"]),
+                       env_steps=int(state["env_steps"]), method=method, agent=agent, generator=generator)
+
+
+def evaluate_run(run_dir: str | Path, request: EvalRequest, *, epoch: int | None = None,
+                 device: str | None = None, pictures: bool = True) -> EvalOutcome:
+    """Evaluate one checkpoint of a run, store the rows in its folder and (optionally) draw the pictures."""
+    loaded = load_agent(run_dir, epoch, device)
+    outcome = evaluate_agent(loaded.cfg, loaded.method, loaded.agent, request, epoch=loaded.epoch,
+                             env_steps=loaded.env_steps, generator=loaded.generator)
+    store(loaded.run.path, loaded.cfg, outcome)
+    if pictures:
+        from rsd.pictures import draw_evaluation
+
+        draw_evaluation(loaded.run.path, loaded.cfg, loaded.method, outcome)
+    return outcome

@@ -1,0 +1,195 @@
+"""Zero-shot goal reaching (paper Table 1: FD / AR), SPEC §8.2 and §15.9–15.12.
+
+For every goal g of the env's fixed list (one per free cell, `rsd.envs.maze.zero_shot_goals`) one episode of T
+steps runs from a fresh reset s_0. The goal state s_g is s_0 with its xy replaced by g. The skill given to the
+policy depends on the method ("variant"):
+
+    rsd       z = ψ(φ(s_g)) = tanh(2φ(s_g)/T), fixed                           (authors' code)
+    metra-f   z = normalize(φ(s_g) − φ(s_0)), fixed                            (authors' code)
+    metra-d   z_t = normalize(φ(s_g) − φ(s_t)), recomputed every step          (authors' helper)
+    lsd-f/-d  as metra-f/-d with LSD's φ                                       (our choice, SPEC §15.12)
+    diayn     z = the mean of q(z | s_g)                                       (our choice, SPEC §15.12)
+    dads      z = the candidate, out of 1,000 from N(0, I), whose predicted mean xy step μ_xy(s_0, z) has
+              the largest cosine with the goal direction g − xy(s_0)           (our choice, SPEC §15.12)
+
+Success rules: "early-stop" (default; the authors' iod code) — success as soon as ‖xy_t − g‖ < threshold and the
+episode stops there, FD = the distance at that step or after step T; "final-distance" (the authors' tests code)
+— no early stop, FD = the final distance, success iff FD < threshold. The threshold is 1.0 for the ant mazes and
+0.25 maze2d units for pointmaze (both in the env's native units). Actions are stochastic by default (fidelity,
+SPEC §15.11).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from rsd.collect import Collector
+from rsd.envs.maze import zero_shot_goals
+from rsd.evaluate import Rollouts, rollout
+from rsd.results import SUCCESS_RULES
+
+#: Zero-shot variants of each method (the first is the one a summary reports).
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "rsd": ("rsd",),
+    "metra": ("metra-d", "metra-f"),
+    "lsd": ("lsd-d", "lsd-f"),
+    "diayn": ("diayn",),
+    "dads": ("dads",),
+}
+#: Success thresholds in native units (SPEC §8.2).
+THRESHOLDS = {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
+DADS_CANDIDATES = 1000
+_EPS = 1e-8
+
+
+def goal_envs() -> tuple[str, ...]:
+    return tuple(THRESHOLDS)
+
+
+def variants_for(method: str) -> tuple[str, ...]:
+    if method not in VARIANTS:
+        raise ValueError(f"unknown method {method!r}; valid: {', '.join(VARIANTS)}")
+    return VARIANTS[method]
+
+
+def _normalize(x: torch.Tensor) -> torch.Tensor:
+    return x / torch.linalg.vector_norm(x, dim=-1, keepdim=True).clamp_min(_EPS)
+
+
+def goal_states(s0: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+    """s_g: s_0 with its first two coordinates (the D4RL xy) replaced by the goal."""
+    s_g = s0.clone()
+    s_g[:, :2] = goals.to(s0.dtype)
+    return s_g
+
+
+class GoalPolicy:
+    """A `rsd.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
+
+    The collector's own skills are ignored. ``dynamic`` variants recompute the skill every step.
+    """
+
+    def __init__(self, agent: Any, method: Any, variant: str, goals: np.ndarray, seed: int = 0) -> None:
+        self.agent, self.method, self.variant = agent, method, variant
+        self.goals = torch.as_tensor(np.asarray(goals, np.float32), device=method.device)
+        self.dynamic = variant.endswith("-d")
+        self.rng = np.random.default_rng(seed)
+        self.skills: torch.Tensor | None = None
+        self.phi_goal: torch.Tensor | None = None
+
+    def reset(self, goals: np.ndarray) -> None:
+        self.goals = torch.as_tensor(np.asarray(goals, np.float32), device=self.method.device)
+        self.skills = self.phi_goal = None
+
+    def _first_skills(self, s0: torch.Tensor) -> torch.Tensor:
+        s_g = goal_states(s0, self.goals)
+        v = self.variant
+        if v == "rsd":
+            return self.method.represent(s_g).float()  # ψ(φ(s_g))
+        if v in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
+            self.phi_goal = self.method.represent(s_g).float()
+            return _normalize(self.phi_goal - self.method.represent(s0).float())
+        if v == "diayn":
+            return self.method.represent(s_g).float()
+        if v == "dads":
+            return self._dads_skills(s0)
+        raise ValueError(f"unknown zero-shot variant {v!r}")
+
+    def _dads_skills(self, s0: torch.Tensor) -> torch.Tensor:
+        b, d = s0.shape[0], self.method.skill_dim
+        cand = torch.as_tensor(self.rng.standard_normal((DADS_CANDIDATES, d)).astype(np.float32),
+                               device=s0.device)
+        obs = s0.repeat_interleave(DADS_CANDIDATES, dim=0)
+        step = self.method.skill_dynamics_mean(obs, cand.repeat(b, 1)).float()[:, :2].view(b, DADS_CANDIDATES, 2)
+        direction = _normalize(self.goals - s0[:, :2])
+        cosine = (_normalize(step) * direction[:, None, :]).sum(-1)
+        return cand[cosine.argmax(dim=1)]
+
+    def __call__(self, obs: torch.Tensor, skills: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        if self.skills is None:
+            self.skills = self._first_skills(obs)
+        elif self.dynamic:
+            assert self.phi_goal is not None
+            self.skills = _normalize(self.phi_goal - self.method.represent(obs).float())
+        return self.agent.act(obs, self.skills, deterministic)
+
+
+@dataclass(frozen=True)
+class GoalResult:
+    variant: str
+    success_rule: str
+    threshold: float
+    goals: NDArray[np.float64]  # [G, 2]
+    final_distance: NDArray[np.float64]  # [G]
+    success: NDArray[np.bool_]  # [G]
+    arrival_step: NDArray[np.int64]  # [G], -1 where never within the threshold
+    final_xy: NDArray[np.float64]  # [G, 2], where the episode ended under the rule
+    rollouts: Rollouts = field(repr=False)
+
+    @property
+    def fd(self) -> float:
+        return float(self.final_distance.mean())
+
+    @property
+    def ar(self) -> float:
+        return float(self.success.mean())
+
+
+def score(xy: np.ndarray, goals: np.ndarray, threshold: float, rule: str) -> tuple[np.ndarray, ...]:
+    """(final_distance, success, arrival_step, final_xy) of trajectories ``xy`` [G, T+1, 2] towards ``goals``.
+
+    Arrival is checked after every step (t ≥ 1), as the authors' loop checks the observation each step returns.
+    """
+    if rule not in SUCCESS_RULES:
+        raise ValueError(f"unknown success rule {rule!r}; valid: {', '.join(SUCCESS_RULES)}")
+    dist = np.linalg.norm(xy[:, 1:] - goals[:, None, :], axis=-1)  # [G, T]
+    within = dist < threshold
+    arrived = within.any(axis=1)
+    first = np.where(arrived, within.argmax(axis=1), -1)
+    g = np.arange(len(goals))
+    if rule == "early-stop":
+        stop = np.where(arrived, first, dist.shape[1] - 1)
+        final_distance, success = dist[g, stop], arrived
+    else:
+        stop = np.full(len(goals), dist.shape[1] - 1)
+        final_distance = dist[:, -1]
+        success = final_distance < threshold
+    return final_distance, success, np.where(arrived, first + 1, -1), xy[g, stop + 1]
+
+
+def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant: str, *,
+                success_rule: str = "early-stop", deterministic: bool = False, goal_seed: int = 0,
+                seed: int = 0, goals: np.ndarray | None = None) -> GoalResult:
+    """Run one episode per goal of ``env``'s list (or ``goals``) with the skill of ``variant``."""
+    if env not in THRESHOLDS:
+        raise ValueError(f"zero-shot goals are defined for the mazes ({', '.join(THRESHOLDS)}), not {env!r}")
+    if success_rule not in SUCCESS_RULES:
+        raise ValueError(f"unknown success rule {success_rule!r}; valid: {', '.join(SUCCESS_RULES)}")
+    goal_xy = zero_shot_goals(env, goal_seed) if goals is None else np.asarray(goals, np.float64)
+    b = collector.num_envs
+    policy = GoalPolicy(agent, method, variant, goal_xy[:b], seed=seed)
+    parts = []
+    for start in range(0, len(goal_xy), b):
+        chunk = goal_xy[start : start + b]
+        take = len(chunk)
+        if take < b:
+            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], b - take, axis=0)])
+        policy.reset(chunk)
+        # The collector's skills are ignored by GoalPolicy; zeros of the right shape satisfy its checks.
+        dummy = np.zeros((b, method.skill_dim), np.float32)
+        r = rollout(collector, policy, dummy, deterministic=deterministic)
+        assert policy.skills is not None
+        first = policy.skills.detach().float().cpu().numpy()
+        parts.append(Rollouts(skills=first[:take], obs=r.obs[:take], xy=r.xy[:take]))
+    rollouts = Rollouts(skills=np.concatenate([p.skills for p in parts]), obs=np.concatenate([p.obs for p in parts]),
+                        xy=np.concatenate([p.xy for p in parts]))
+    threshold = THRESHOLDS[env]
+    fd, success, arrival, final_xy = score(rollouts.xy, goal_xy, threshold, success_rule)
+    return GoalResult(variant=variant, success_rule=success_rule, threshold=threshold, goals=goal_xy,
+                      final_distance=fd, success=success, arrival_step=arrival, final_xy=final_xy,
+                      rollouts=rollouts)
