@@ -21,7 +21,7 @@ from rsd.checkpoint import (CheckpointError, checkpoint_epoch, checkpoint_name, 
                             list_checkpoints, load_checkpoint)
 from rsd.collect import Collector
 from rsd.config import TrainConfig
-from rsd.evaluate import CoverResult, cover_coords
+from rsd.evaluate import CoverResult, Rollouts, cover_coords, rollout
 from rsd.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
                          population_schema)
 from rsd.runlog import RunDir, atomic_write
@@ -52,6 +52,8 @@ class EvalOutcome:
     goals: list[GoalResult] = field(default_factory=list)
     #: RSD: (member ids, means [M, d], stds [M, d], weights [M]) of P_z at this epoch
     population: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    #: RSD: one batch of trajectories with skills drawn from P_z (for the population picture, Fig. 6)
+    population_rollouts: Rollouts | None = None
     seconds: float = 0.0
 
     def metrics(self) -> dict[str, float]:
@@ -91,21 +93,35 @@ def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalReque
                                                  success_rule=request.success_rule,
                                                  deterministic=request.goal_deterministic,
                                                  goal_seed=EVAL_GOAL_SEED, seed=request.seed))
-    if generator is not None:
-        members = generator.population_members()
-        if members:
-            ids = np.array([m[0] for m in members], np.int64)
-            means = np.stack([m[2] for m in members]).astype(np.float64)
-            stds = np.stack([m[3] for m in members]).astype(np.float64)
-            weights = np.asarray(generator.population_weights(), np.float64)
-            if len(weights) != len(ids) or not np.isfinite(weights).all() or weights.sum() <= 0:
-                weights = np.full(len(ids), 1.0 / len(ids))  # before the first draw: no weights yet
-            outcome.population = (ids, means, stds, weights)
-        else:
-            d = method.skill_dim
-            outcome.population = (np.zeros(0, np.int64), np.zeros((0, d)), np.zeros((0, d)), np.zeros(0))
+        if generator is not None:
+            outcome.population = population_of(generator, method.skill_dim)
+            if len(outcome.population[0]):
+                z = sample_population(*outcome.population[1:], collector.num_envs, request.seed)
+                outcome.population_rollouts = rollout(collector, agent.act, z, deterministic=False)
     outcome.seconds = time.perf_counter() - t
     return outcome
+
+
+def population_of(generator: Any, skill_dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ids, means, stds, weights) of RSD's population P_z (empty arrays before the first stage)."""
+    members = generator.population_members()
+    if not members:
+        return np.zeros(0, np.int64), np.zeros((0, skill_dim)), np.zeros((0, skill_dim)), np.zeros(0)
+    ids = np.array([m[0] for m in members], np.int64)
+    means = np.stack([m[2] for m in members]).astype(np.float64)
+    stds = np.stack([m[3] for m in members]).astype(np.float64)
+    weights = np.asarray(generator.population_weights(), np.float64)
+    if len(weights) != len(ids) or not np.isfinite(weights).all() or weights.sum() <= 0:
+        weights = np.full(len(ids), 1.0 / len(ids))  # before the first draw: no weights yet
+    return ids, means, stds, weights
+
+
+def sample_population(means: np.ndarray, stds: np.ndarray, weights: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """n skills from the mixture Σ w_m N(mean_m, std_m²), clamped to [-1, 1] as the authors' sampler does."""
+    rng = np.random.default_rng(seed)
+    member = rng.choice(len(weights), size=n, p=weights / weights.sum())
+    z = means[member] + stds[member] * rng.standard_normal((n, means.shape[1]))
+    return np.clip(z, -1.0, 1.0).astype(np.float32)
 
 
 # ---------------------------------------------------------------- eval.parquet

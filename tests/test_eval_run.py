@@ -1,0 +1,103 @@
+"""`rsd eval` on tiny trained checkpoints: both protocols, FD/AR in range, eval.parquet rows, pictures, bad input."""
+
+from __future__ import annotations
+
+import shutil
+
+import polars as pl
+import pytest
+
+from rsd.cli import main
+from rsd.results import EVAL_FILE, POPULATION_FILE, eval_schema
+from rsd.trainer import train
+from tests._tiny_train import tiny_config
+
+
+@pytest.fixture(scope="module")
+def rsd_run(tmp_path_factory):
+    return train(tiny_config(tmp_path_factory.mktemp("rsd"), "rsd", epochs=4, checkpoint_every=2))
+
+
+@pytest.fixture(scope="module")
+def metra_run(tmp_path_factory):
+    return train(tiny_config(tmp_path_factory.mktemp("metra"), "metra", epochs=2, checkpoint_every=2))
+
+
+def test_eval_writes_both_protocols_goals_and_pictures(rsd_run, capsys):
+    assert main(["eval", str(rsd_run)]) == 0
+    out = capsys.readouterr().out
+    assert "epoch 4" in out and "(authors)" in out and "(metra)" in out and "rsd: FD" in out
+    frame = pl.read_parquet(rsd_run / EVAL_FILE)
+    assert frame.schema == pl.Schema(eval_schema())
+    counts = dict(frame.group_by("protocol").len().iter_rows())
+    assert counts == {"authors": 100, "metra": 48, "rsd": 46}
+    goals = frame.filter(pl.col("task") == "goal")
+    assert goals["final_distance"].min() >= 0 and goals["threshold"].unique().to_list() == [0.25]
+    assert set(goals["success_rule"].unique()) == {"early-stop"}
+    assert (frame["epoch"] == 4).all() and frame["env_steps"].unique().to_list() == [800]
+    pictures = sorted(p.name for p in (rsd_run / "pictures").iterdir())
+    assert "epoch_000004_trajectories_authors.png" in pictures and "epoch_000004_goals_rsd.png" in pictures
+    assert "population.png" in pictures and "epoch_000004_population.png" in pictures
+    assert all((rsd_run / "pictures" / p).stat().st_size > 5000 for p in pictures)
+    population = pl.read_parquet(rsd_run / POPULATION_FILE)
+    assert population["epoch"].unique().to_list() == [4] and population.height >= 1
+
+
+def test_re_evaluating_replaces_the_same_evaluation(rsd_run):
+    args = ["eval", str(rsd_run), "--protocol", "authors", "--no-goals", "--no-pictures", "--trajectories", "8"]
+    assert main(args) == 0
+    first = pl.read_parquet(rsd_run / EVAL_FILE)
+    assert main(args) == 0
+    again = pl.read_parquet(rsd_run / EVAL_FILE)
+    assert again.height == first.height
+    authors = again.filter((pl.col("protocol") == "authors") & (pl.col("epoch") == 4))
+    assert authors.height == 8  # the 100 rows of the earlier authors evaluation were replaced
+
+
+def test_other_checkpoint_and_final_distance_rule_add_rows(rsd_run):
+    assert main(["eval", str(rsd_run), "--checkpoint", "2", "--no-pictures", "--trajectories", "4",
+                 "--success-rule", "final-distance"]) == 0
+    frame = pl.read_parquet(rsd_run / EVAL_FILE)
+    assert set(frame["epoch"].unique()) >= {2, 4}
+    rules = frame.filter(pl.col("task") == "goal").group_by("epoch", "success_rule").len()
+    assert (2, "final-distance") in {(e, r) for e, r, _ in rules.iter_rows()}
+
+
+def test_metra_has_fixed_and_dynamic_variants(metra_run):
+    assert main(["eval", str(metra_run), "--no-pictures", "--trajectories", "4"]) == 0
+    goals = pl.read_parquet(metra_run / EVAL_FILE).filter(pl.col("task") == "goal")
+    assert set(goals["protocol"].unique()) == {"metra-d", "metra-f"}
+    per_variant = goals.group_by("protocol").agg(pl.col("success").mean().alias("ar"))
+    assert per_variant["ar"].is_between(0, 1).all()
+    assert not (metra_run / POPULATION_FILE).exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--checkpoint", "9"], "no checkpoint at epoch 9 (available: 2, 4)"),
+    (["--checkpoint", "last"], "epoch number or 'all'"),
+    (["--trajectories", "0"], "--trajectories must be >= 1"),
+    (["--device", "tpu"], "device must be cpu, cuda or cuda:N"),
+])
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, rsd_run, capsys, args, message):
+    run = tmp_path / rsd_run.name
+    shutil.copytree(rsd_run, run, ignore=shutil.ignore_patterns(EVAL_FILE, POPULATION_FILE, "pictures"))
+    assert main(["eval", str(run), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not (run / EVAL_FILE).exists() and not (run / "pictures").exists()
+
+
+def test_missing_run_folder_exits_2(tmp_path, capsys):
+    assert main(["eval", str(tmp_path / "nope")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_resume_redoes_the_evaluations_after_its_checkpoint(tmp_path):
+    cfg = tiny_config(tmp_path, "rsd", epochs=4, checkpoint_every=2, eval_every=1)
+    run = train(cfg)
+    before = pl.read_parquet(run / EVAL_FILE).sort("epoch", "protocol", "index")
+    assert before["epoch"].unique().to_list() == [1, 2, 3, 4]
+    shutil.rmtree(run / "checkpoints" / "epoch_000004")
+    train(cfg, resume_dir=run)
+    after = pl.read_parquet(run / EVAL_FILE).sort("epoch", "protocol", "index")
+    columns = [c for c in before.columns if c != "evaluated_at"]
+    assert after.select(columns).equals(before.select(columns))
