@@ -9,7 +9,10 @@ as plain array operations on ``(qpos, qvel)`` rows — :meth:`controls`, :attr:`
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import sys
 from abc import abstractmethod
 from typing import Any
 
@@ -22,6 +25,18 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+
+def import_gymnasium_robotics_quietly() -> None:
+    """Import gymnasium_robotics without the release notice it prints on stderr at import time.
+
+    The notice (farama_notifications) is about the Adroit envs' rewards, which rsd does not use; on every
+    `rsd` command it would only confuse. Errors still propagate.
+    """
+    if "gymnasium_robotics" in sys.modules:
+        return
+    with contextlib.redirect_stderr(io.StringIO()):
+        import gymnasium_robotics  # noqa: F401
 
 
 class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):

@@ -23,7 +23,7 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, remove_quietly
+from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, remove_quietly
 from rsd.envs.maze import ANTMAZE_LARGE, ANTMAZE_MEDIUM, MazeGeometry
 
 GYMNASIUM_ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")
@@ -106,6 +106,7 @@ class AntMazeEnv(D4RLFrameEnv):
     """D4RL antmaze-{medium,large}-diverse in its own frame, on Gymnasium-Robotics' AntMaze with D4RL's ant."""
 
     def __init__(self, maze: str = "large", seed: int | None = None) -> None:
+        import_gymnasium_robotics_quietly()
         from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv as GymAntMaze
 
         geometries = {"large": ANTMAZE_LARGE, "medium": ANTMAZE_MEDIUM}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, remove_quietly
+from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, remove_quietly
 from rsd.envs.maze import POINTMAZE_LARGE, MazeGeometry
 
 #: RSD's `reset_to_location([0.9, 0.9])` (SPEC §1.1), inside the start cell whose centre is (0.8, 0.8).
@@ -40,6 +40,7 @@ class PointMazeEnv(D4RLFrameEnv):
     qvel_limit = QVEL_LIMIT
 
     def __init__(self, seed: int | None = None) -> None:
+        import_gymnasium_robotics_quietly()
         from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv as GymPointMaze
 
         self.geometry = POINTMAZE_LARGE
