@@ -40,11 +40,13 @@ def draw_evaluation(run_path: Path, cfg: TrainConfig, method: Any, outcome: Any)
     e = f"epoch_{outcome.epoch:06d}"
     steps = f"{outcome.env_steps:,} env steps"
     label = "ψ" if cfg.method == "rsd" else "φ"
+    # Pointmaze in the paper's orientation (antmaze drawing units); FD and the data stay in native units.
+    paper_view = cfg.env == "pointmaze-large"
     written = []
     for c in outcome.covers:
         r = c.rollouts
         written.append(plots.maze_trajectories(
-            cfg.env, r.xy, r.skills, out / f"{e}_trajectories_{c.protocol}.png",
+            cfg.env, r.xy, r.skills, out / f"{e}_trajectories_{c.protocol}.png", antmaze_units=paper_view,
             title=f"{cfg.method} on {cfg.env}, epoch {outcome.epoch} ({steps}): {r.num} skills, "
                   f"{c.protocol} protocol, CoverCoords {c.cover_coords}"))
         written.append(plots.representation_trajectories(
@@ -53,6 +55,7 @@ def draw_evaluation(run_path: Path, cfg: TrainConfig, method: Any, outcome: Any)
     for g in outcome.goals:
         written.append(plots.zero_shot_goals(
             cfg.env, g.goals, g.rollouts.xy, g.success, out / f"{e}_goals_{g.variant}.png", threshold=g.threshold,
+            antmaze_units=paper_view,
             title=f"{g.variant} zero-shot on {cfg.env}, epoch {outcome.epoch}: FD {g.fd:.2f}, AR {g.ar:.2f} "
                   f"({g.success_rule})"))
     if outcome.population is not None:
