@@ -14,7 +14,8 @@ Files of one run folder (see also `rsd.runlog`)::
 metrics.parquet columns used by analysis
     epoch (int, from 0), env_steps (int, after the epoch), wall_time (s since the run began),
     eval_cover_coords_authors / eval_cover_coords_metra (CoverCoords of the periodic evaluation, by
-    protocol; null on epochs without evaluation), and for RSD (null where not computed that epoch):
+    protocol; null on epochs without evaluation), eval_fd_{variant} / eval_ar_{variant} (zero-shot FD and
+    AR when the periodic evaluation runs goals, `eval_zero_shot`), and for RSD (null where not computed that epoch):
     regret_mean, population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
     gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended).
 
@@ -38,6 +39,8 @@ population.parquet columns
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.parquet"
@@ -67,7 +70,7 @@ EVAL_GOAL_COLUMNS = ("goal_x", "goal_y", "final_distance", "success", "arrival_s
 EVAL_KEY = ("run", "epoch", "task", "protocol", "success_rule")
 
 
-def eval_schema() -> dict[str, object]:
+def eval_schema() -> dict[str, Any]:
     """The polars schema of eval.parquet (one frame holds both tasks; the other task's columns are null)."""
     import polars as pl
 
@@ -82,7 +85,7 @@ def eval_schema() -> dict[str, object]:
     }
 
 
-def population_schema() -> dict[str, object]:
+def population_schema() -> dict[str, Any]:
     import polars as pl
 
     return {"run": pl.String, "epoch": pl.Int64, "env_steps": pl.Int64, "member": pl.Int64, "weight": pl.Float64,

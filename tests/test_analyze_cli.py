@@ -1,0 +1,194 @@
+"""`rsd analyze`: output formats, --plot, notes and warnings, exit 2 on bad input, no torch import."""
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from rsd import cli
+
+from _analysis_runs import both, cover_evals, goal_evals, write_run
+
+TESTS = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def runs_dir(tmp_path):
+    """rsd × 2 seeds (covers 4/6 at 2000, 6/10 at 4000) and metra × 1 seed, in two envs for the plot."""
+    root = tmp_path / "runs"
+    write_run(root, method="rsd", seed=0, covers={1: 4.0, 3: 6.0})
+    write_run(root, method="rsd", seed=1, covers={1: 6.0, 3: 10.0})
+    write_run(root, method="metra", seed=0, covers={1: 3.0, 3: 5.0})
+    write_run(root, "antmaze-medium", "rsd", 0, covers={1: 2.0, 3: 3.0})
+    return root
+
+
+def analyze(capsys, *args):
+    code = cli.main(["analyze", *map(str, args)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_default_table_is_aligned_text_with_mean_and_std(runs_dir, capsys):
+    code, out, err = analyze(capsys, runs_dir)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("CoverCoords (authors protocol), last evaluation of each run")
+    assert lines[1].split() == ["env", "method", "CoverCoords", "n", "evaluated", "at"]
+    assert set(lines[2]) <= {"-", " "}
+    row = next(line for line in lines if "pointmaze-large" in line and "rsd" in line)
+    assert row.split() == ["pointmaze-large", "rsd", "8.0", "±", "2.8", "2", "4,000"]  # mean 8, std √8
+    metra = next(line for line in lines if "metra" in line)
+    assert metra.split() == ["pointmaze-large", "metra", "5.0", "1", "4,000"]  # one seed: no ± std
+    # Columns line up: every data row is as wide as the header rule.
+    assert len({len(line) for line in lines[1:] if line.strip()}) <= 2
+    assert "rsd analyze: 4 runs" in err
+    assert "no run has eval.parquet" in err and "zero-shot" in err
+
+
+def test_at_steps_accepts_1e6_style_numbers_and_commas(runs_dir, capsys):
+    code, out, _ = analyze(capsys, runs_dir, "--at-steps", "2e3", "3_000,4000")
+    assert code == 0
+    data = [line.split() for line in out.splitlines()[3:] if line.strip()]
+    assert [r[0] for r in data] == ["2,000"] * 3 + ["3,000"] * 3 + ["4,000"] * 3
+    assert ["3,000", "pointmaze-large", "rsd", "5.0", "±", "1.4", "2", "2,000"] in data
+
+
+def test_csv_of_one_table_is_plain_csv(runs_dir, capsys):
+    code, out, _ = analyze(capsys, runs_dir, "--format", "csv", "--table", "curves")
+    assert code == 0
+    frame = pl.read_csv(io.StringIO(out))
+    assert frame.columns == ["env", "method", "env_steps", "mean", "std", "n_seeds"]
+    rsd = frame.filter((pl.col("env") == "pointmaze-large") & (pl.col("method") == "rsd"))
+    assert rsd["mean"].to_list() == [5.0, 8.0]
+    assert frame.filter(pl.col("method") == "metra")["std"].to_list() == [None, None]
+
+
+def test_csv_of_several_tables_titles_each(runs_dir, capsys):
+    code, out, _ = analyze(capsys, runs_dir, "--format", "csv", "--table", "cover,runs")
+    assert code == 0
+    blocks = out.split("\n\n")
+    assert blocks[0].startswith("# cover: ") and blocks[1].startswith("# runs: ")
+    runs = pl.read_csv(io.StringIO(blocks[1]), comment_prefix="#")
+    assert runs.height == 4 and "last_cover" in runs.columns
+
+
+def test_markdown_tables(runs_dir, capsys):
+    code, out, _ = analyze(capsys, runs_dir, "--format", "markdown", "--table", "cover", "--by", "method")
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("### CoverCoords")
+    assert lines[2] == "| method | CoverCoords | n | evaluated at |"
+    assert lines[3] == "|:---|---:|---:|---:|"
+    assert "| rsd | 6.3 ± 3.5 | 3 | 4,000 |" in lines  # (6 + 10 + 3) / 3, std of (6, 10, 3)
+
+
+def test_zero_shot_and_eval_cover_tables_with_eval_parquet(tmp_path, capsys):
+    for seed, goals in enumerate([[(1.0, True), (3.0, False)], [(2.0, True), (4.0, True)]]):
+        evals = both(goal_evals({(1, "rsd", "early-stop"): goals}, seed=seed),
+                     cover_evals({(1, "authors"): [[(0, 0), (0, seed)]]}, seed=seed))
+        write_run(tmp_path, seed=seed, covers={1: 3.0}, evals=evals)
+    code, out, err = analyze(capsys, tmp_path)
+    assert code == 0
+    assert "Zero-shot goal reaching" in out and "CoverCoords from eval.parquet" not in out  # not by default
+    code, out, err = analyze(capsys, tmp_path, "--table", "zero-shot,eval-cover")
+    assert "Zero-shot goal reaching" in out and "CoverCoords from eval.parquet" in out
+    zero_shot = out.split("Zero-shot goal reaching")[1].splitlines()
+    assert zero_shot[1].split() == ["env", "method", "protocol", "success_rule", "FD", "AR", "n", "goals",
+                                    "evaluated", "at"]
+    assert zero_shot[3].split() == ["pointmaze-large", "rsd", "rsd", "early-stop", "2.50", "±", "0.71",
+                                    "0.750", "±", "0.354", "2", "2", "1,000"]
+    eval_cover = out.split("CoverCoords from eval.parquet")[1].splitlines()
+    assert eval_cover[3].split() == ["pointmaze-large", "rsd", "authors", "1.5", "±", "0.7", "2", "1", "1,000"]
+    assert "note" not in err
+
+
+def test_plot_writes_a_png(runs_dir, tmp_path, capsys):
+    out_png = tmp_path / "plots" / "coverage.png"
+    code, _, err = analyze(capsys, runs_dir, "--plot", out_png, "--align", "carry")
+    assert code == 0
+    data = out_png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert f"wrote {out_png}" in err
+
+
+def test_plot_with_no_evaluations_still_writes_a_figure(tmp_path, capsys):
+    write_run(tmp_path, epochs=2, total_epochs=10)  # in progress, not evaluated yet
+    out_png = tmp_path / "empty.png"
+    code, _, err = analyze(capsys, tmp_path, "--plot", out_png)
+    assert code == 0 and out_png.stat().st_size > 0
+    assert "no periodic CoverCoords evaluation" in err
+
+
+def test_broken_runs_are_warned_about_and_the_rest_analysed(runs_dir, capsys):
+    broken = next(runs_dir.glob("*__metra__*"))
+    (broken / "metrics.parquet").write_bytes(b"not parquet")
+    code, out, err = analyze(capsys, runs_dir)
+    assert code == 0
+    assert f"rsd: warning: skipped {broken}: metrics.parquet: unreadable" in err
+    assert "metra" not in out and "rsd analyze: 3 runs, 1 skipped" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--by", "env,colour"], "unknown key 'colour'"),
+        (["--by", "methd"], "did you mean method"),
+        (["--at-steps", "lots"], "invalid env steps 'lots'"),
+        (["--at-steps", "1.5"], "a whole number"),
+        (["--format", "xml"], "invalid choice: 'xml'"),
+        (["--table", "fig4"], "unknown table 'fig4'"),
+        (["--protocol", "lsd"], "invalid choice: 'lsd'"),
+    ],
+)
+def test_bad_arguments_exit_2(runs_dir, capsys, args, message):
+    code, out, err = analyze(capsys, runs_dir, *args)
+    assert code == 2
+    assert message in err and out == ""
+
+
+def test_no_run_folders_exit_2(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    code, out, err = analyze(capsys, tmp_path / "empty", tmp_path / "missing")
+    assert code == 2 and out == ""
+    assert f"rsd: error: no usable run folders in {tmp_path / 'empty'}, {tmp_path / 'missing'}" in err
+    assert f"{tmp_path / 'empty'}: no run folders in it" in err
+    assert f"{tmp_path / 'missing'}: does not exist" in err
+
+
+def test_only_broken_runs_exit_2(tmp_path, capsys):
+    folder = write_run(tmp_path, covers={0: 1.0})
+    (folder / "config.json").write_text("{")
+    code, _, err = analyze(capsys, tmp_path)
+    assert code == 2
+    assert "rsd: error: no usable run folders" in err and "config.json: unreadable" in err
+
+
+def test_a_config_field_missing_from_old_runs_is_an_error_not_a_crash(tmp_path, capsys):
+    folder = write_run(tmp_path, covers={0: 1.0})
+    data = json.loads((folder / "config.json").read_text())
+    del data["config"]["kl_mode"]  # a run written before the field existed
+    (folder / "config.json").write_text(json.dumps(data))
+    code, _, err = analyze(capsys, tmp_path, "--by", "kl_mode")
+    assert code == 2 and "rsd: error: cannot group by kl_mode" in err
+
+
+def test_analysis_and_the_command_never_import_torch(runs_dir, tmp_path):
+    script = f"""
+import sys
+import rsd.analysis, rsd.cli_analyze
+assert "torch" not in sys.modules, "import rsd.analysis pulled in torch"
+from rsd import cli
+code = cli.main(["analyze", {str(runs_dir)!r}, "--table", "cover,curves,runs,zero-shot",
+                 "--plot", {str(tmp_path / "p.png")!r}])
+assert code == 0, code
+assert "torch" not in sys.modules, "rsd analyze pulled in torch"
+print("clean")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=TESTS, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().endswith("clean")
