@@ -21,7 +21,7 @@ $(PY):
 # Dependencies are (re)installed only when pyproject.toml changes.
 $(DEPS_STAMP): pyproject.toml | $(PY)
 	$(PIP) install --quiet maturin
-	$(PIP) install --quiet -e '.[test,bench]'
+	$(PIP) install --quiet -e '.[test,bench,ray]'
 	touch $(DEPS_STAMP)
 
 setup: $(DEPS_STAMP) build

@@ -71,11 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_config(sub)
     for module in COMMAND_MODULES.values():
-        try:
-            importlib.import_module(module).add_parser(sub)
-        except ModuleNotFoundError as e:
-            if e.name != module:
-                raise
+        importlib.import_module(module).add_parser(sub)
     return parser
 
 
@@ -89,7 +85,7 @@ def _add_train(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     # Defaults are None so that "given" can be told from "not given" (needed for --resume).
-    p.add_argument("--env", help=f"environment: {', '.join(config_mod.env_names())}")
+    p.add_argument("--env", help=f"environment: {', '.join(config_mod.FALLBACK_ENV_NAMES)}")
     p.add_argument("--method", help=f"algorithm: {', '.join(config_mod.METHODS)}")
     p.add_argument("--preset", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")
     p.add_argument("--seed", help="random seed (default 0)")

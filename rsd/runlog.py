@@ -4,7 +4,7 @@ Layout of one run::
 
     {out}/{env}__{method}__{seed}__{YYYYmmdd-HHMMSS}/
         config.json          resolved TrainConfig + rsd/torch versions + config hash (written once, atomically)
-        metrics.parquet      one row per epoch, rewritten atomically after every append
+        metrics.parquet      one row per epoch, rewritten atomically at every checkpoint and evaluation
         metrics.csv          the same rows as CSV
         checkpoints/         see rsd.checkpoint
         tensorboard/         only with --tensorboard
@@ -208,7 +208,7 @@ def _scalar(key: str, value: Any) -> bool | int | float | str | None:
 
 
 class MetricsLog:
-    """Rows of per-epoch metrics, mirrored to ``metrics.parquet`` and ``metrics.csv`` after every change.
+    """Rows of per-epoch metrics, mirrored to ``metrics.parquet`` and ``metrics.csv`` on every write.
 
     Each row is a flat dict with an integer ``epoch``; rows may carry different keys (missing ones are
     null). Integer and float values in one column become float.

@@ -235,7 +235,8 @@ class Trainer:
                         f"{err} at epoch {self.epoch} ({cfg.precision}); stopping. The last good checkpoint "
                         f"is kept in {self.run_dir.checkpoints}") from None
                 self.epoch += 1
-                if cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs):
+                evaluated = cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs)
+                if evaluated:
                     row.update(self.evaluate())
                     progress.summary(self.last_eval_summary)
                 row["time_epoch"] = time.perf_counter() - t0
@@ -253,6 +254,8 @@ class Trainer:
                     # Metrics first: a checkpoint never points past the rows on disk.
                     self.metrics.write()
                     self.checkpoint()
+                elif evaluated:
+                    self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
         finally:
             self.metrics.write()
             progress.close()
