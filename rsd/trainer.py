@@ -301,8 +301,12 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None) -> Path:
                 drop_rows_after(run.path / name, trainer.epoch)
             print(f"resuming {run.path} from epoch {trainer.epoch}")
         else:
+            # A folder made for this run (e.g. by `rsd sweep`) has neither checkpoints nor rows: nothing to report.
+            if reasons or len(trainer.metrics):
+                print(f"no valid checkpoint in {run.path}; starting from epoch 0")
             trainer.metrics.truncate_after(-1)
-            print(f"no valid checkpoint in {run.path}; starting from epoch 0")
+            for name in (EVAL_FILE, POPULATION_FILE):
+                drop_rows_after(run.path / name, -1)
     trainer.run(epochs_for(cfg))
     if trainer.last_eval_summary:
         print(f"last evaluation: {trainer.last_eval_summary}")
