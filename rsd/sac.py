@@ -104,10 +104,14 @@ class SAC:
 
     @torch.no_grad()
     def act(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
-        """Actions in [-1, 1] for ``[obs, skills]``: tanh(mean) if deterministic, else a sample."""
+        """Actions in [-1, 1] for ``[obs, skills]``: tanh(mean) if deterministic, else a sample.
+
+        Always fp32, also under ``precision=bf16``: a collection step is one 16-row forward, where autocast
+        only adds the per-call conversion of every weight to bf16 (measured per call, 16 rows: 2×256 fp32
+        118 µs vs bf16 autocast 228 µs; 2×1024 723 µs vs 818 µs). The policy is the same function either way.
+        """
         x = torch.cat([obs, skills.to(obs.dtype)], dim=-1)
-        with self._autocast():
-            return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
+        return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
 
     def __call__(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
         """:meth:`act`, so that a SAC is an ``rsd.collect.Policy``."""

@@ -1,0 +1,60 @@
+"""benches/python/bench_train.py --quick: SB3 SAC, METRA and RSD each give a table row of finite numbers."""
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benches" / "python" / "bench_train.py"
+
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None,
+    reason="stable_baselines3 is not installed (it is in the `bench` extra: pip install 'rsd[bench]')",
+)
+
+
+def _number(cell: str) -> float:
+    return float(cell.replace("×", "").replace("%", "").strip())
+
+
+def test_quick_run_prints_a_finite_row_per_method(tmp_path):
+    out_json = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--envs", "pointmaze-large", "--threads", "1",
+         "--json", str(out_json)],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = [dict(zip(header, (c.strip() for c in line.strip("|").split("|")), strict=True)) for line in lines[1:]]
+    seen = {(r["method"], r["precision"]) for r in rows}
+    assert seen == {("sb3", "fp32"), ("metra", "fp32"), ("metra", "bf16"), ("rsd", "fp32"), ("rsd", "bf16")}
+    assert all(r["env"] == "pointmaze-large" for r in rows)
+    numeric = ["env steps/s", "grad steps/s", "s/epoch", "collect", "sample", "repr", "sac", "generator",
+               "other", "ms/grad step", "ratio vs SB3 fp32", "epoch ratio", "collect share"]
+    for r in rows:
+        for col in numeric:
+            value = _number(r[col])
+            assert math.isfinite(value), (r["method"], col, r[col])
+            assert value >= 0.0, (r["method"], col, r[col])
+        assert _number(r["ms/grad step"]) > 0 and _number(r["s/epoch"]) > 0
+    sb3 = next(r for r in rows if r["method"] == "sb3")
+    assert _number(sb3["ratio vs SB3 fp32"]) == pytest.approx(1.0)
+
+    # a line per target, and the raw numbers in the JSON
+    assert "target [pointmaze-large, quick] METRA fp32" in proc.stdout
+    assert "target [pointmaze-large, quick] RSD bf16" in proc.stdout
+    data = json.loads(out_json.read_text())
+    assert len(data["results"]) == 5
+    for res in data["results"]:
+        assert res["epochs"], res["method"]
+        assert all(math.isfinite(v) for v in res["summary"].values())
+    rsd = [r for r in data["results"] if r["method"] == "rsd"]
+    assert all(r["summary"]["boundaries"] >= 1 for r in rsd)  # the generator's stage boundary was timed
+    assert all(isinstance(r["cover_coords"], int) for r in rsd)
