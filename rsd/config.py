@@ -76,7 +76,8 @@ class TrainConfig:
         False,
         "with precision bf16, run the representation nets (φ; DIAYN's q, DADS's skill dynamics) in bf16 too. "
         "Off by default: bf16 hidden features blur φ(s')−φ(s) at the 1/T step size RSD's constraint works at "
-        "(RSD reached CoverCoords 31 vs 43 in fp32 after 60 cpu-preset epochs with it on); policy and Q stay bf16",
+        "(cpu preset, seed 0, evaluations at epochs 40-80: CoverCoords 22-32 with it on vs 40-44 in fp32); policy and "
+        "Q stay bf16",
         "run",
     )
     out: str = _f("runs", "folder under which the run folder {env}__{method}__{seed}__{time} is created", "run")
