@@ -76,7 +76,8 @@ class SACSnapshot:
         self.precision = precision
 
     def value(self, s0: Tensor, skills: Tensor, n_samples: int) -> Tensor:
-        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, self.precision)
+        # fp32 under every precision, as SAC.value: the regret is a difference of two such values.
+        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, "fp32")
 
 
 class SAC:
@@ -172,8 +173,13 @@ class SAC:
 
     @torch.no_grad()
     def value(self, s0: Tensor, skills: Tensor, n_samples: int) -> Tensor:
-        """V(z) with the current π, Q1, Q2, α (SPEC §7.6), ``[B]``."""
-        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, self.cfg.precision)
+        """V(z) with the current π, Q1, Q2, α (SPEC §7.6), ``[B]``.
+
+        Always fp32, also under ``precision=bf16``: RSD's regret is V_current − V_last, a difference of two
+        values of similar size that bf16 hidden features would blur; the generator calls it on a few hundred
+        rows per stage, so fp32 costs nothing measurable.
+        """
+        return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, "fp32")
 
     def snapshot(self) -> SACSnapshot:
         return SACSnapshot(self.policy, self.q, self.log_alpha, self.cfg.precision)

@@ -96,3 +96,17 @@ def test_bf16_update_is_finite_and_outputs_fp32():
     assert sac.act(obs, z, deterministic=False).dtype == torch.float32
     assert sac.value(obs[0], z, 3).dtype == torch.float32
     assert all(p.dtype == torch.float32 for p in sac.policy.parameters())  # fp32 master weights
+
+
+def test_bf16_acting_and_value_estimates_are_computed_in_fp32():
+    """Acting and the regret's V(z) skip autocast under bf16: same numbers as the fp32 agent's."""
+    bf16, fp32 = make_sac(seed=4, precision="bf16"), make_sac(seed=4)
+    obs, z = torch.randn(8, OBS_DIM), torch.randn(8, SKILL_DIM)
+    assert torch.equal(bf16.act(obs, z, deterministic=True), fp32.act(obs, z, deterministic=True))
+    torch.manual_seed(0)
+    v_bf16 = bf16.value(obs[0], z, 3)
+    torch.manual_seed(0)
+    v_fp32 = fp32.value(obs[0], z, 3)
+    assert torch.equal(v_bf16, v_fp32)
+    torch.manual_seed(0)
+    assert torch.equal(bf16.snapshot().value(obs[0], z, 3), v_fp32)
