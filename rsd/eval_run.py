@@ -8,6 +8,7 @@ own seeded generators inside a forked torch RNG, so evaluating never changes tra
 from __future__ import annotations
 
 import datetime as _dt
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,8 +74,6 @@ class EvalOutcome:
 def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalRequest, *, epoch: int, env_steps: int,
                    generator: Any = None) -> EvalOutcome:
     """CoverCoords under each requested protocol and, on the mazes, zero-shot goals for each variant."""
-    import time
-
     t = time.perf_counter()
     device = torch.device(cfg.device)
     outcome = EvalOutcome(epoch=epoch, env_steps=env_steps)
@@ -237,21 +236,21 @@ def load_agent(run_dir: str | Path, epoch: int | None = None, device: str | None
     """The networks (and RSD's generator) of a run's checkpoint, ready to act; the replay buffer is not read."""
     import dataclasses
 
+    from rsd.envs import make_env
     from rsd.generator import SkillGenerator
     from rsd.methods import make_method
+    from rsd.methods.base import effective_skill_dim
     from rsd.sac import SAC
-    from rsd.trainer import GENERATOR_STREAM, stream_seed
+    from rsd.trainer import GENERATOR_STREAM, stream_seed  # here: rsd.trainer imports this module
 
     run = RunDir.open(run_dir)
     cfg = run.config if device is None else dataclasses.replace(run.config, device=device)
     path = find_checkpoint(run, epoch)
     state, _ = load_checkpoint(path, run.config_hash, expected_config=run.config, map_location=cfg.device,
                                with_replay=False)
-    probe = Collector.make(cfg.env, 1, seed=0, max_episode_steps=cfg.max_path_length)
-    obs_dim, action_dim = probe.obs_dim, probe.action_dim
+    probe = make_env(cfg.env, seed=0)  # only for the observation and action sizes
+    obs_dim, action_dim = int(probe.observation_space.shape[0]), int(probe.action_space.shape[0])
     probe.close()
-    from rsd.methods.base import effective_skill_dim
-
     skill_dim = effective_skill_dim(cfg)
     method = make_method(cfg.method, cfg, obs_dim, action_dim, skill_dim, torch.device(cfg.device))
     agent = SAC(cfg, obs_dim, skill_dim, action_dim, torch.device(cfg.device))

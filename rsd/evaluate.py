@@ -60,6 +60,11 @@ class Rollouts:
         return int(self.skills.shape[0])
 
 
+def pad_rows(rows: np.ndarray, n: int) -> np.ndarray:
+    """``rows`` extended to ``n`` rows by repeating its last one (a collector batch has a fixed size)."""
+    return rows if len(rows) >= n else np.concatenate([rows, np.repeat(rows[-1:], n - len(rows), axis=0)])
+
+
 def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, deterministic: bool) -> Rollouts:
     """Run one trajectory per row of ``skills`` in batches of ``collector.num_envs`` (the last batch is
     padded by repeating its final skill; the padding trajectories are dropped)."""
@@ -69,11 +74,8 @@ def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, determi
     b = collector.num_envs
     obs, xy = [], []
     for start in range(0, len(skills), b):
-        chunk = skills[start : start + b]
-        take = len(chunk)
-        if take < b:
-            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], b - take, axis=0)])
-        paths = collector.collect(policy, chunk, deterministic=deterministic)
+        take = len(skills[start : start + b])
+        paths = collector.collect(policy, pad_rows(skills[start : start + b], b), deterministic=deterministic)
         obs.append(np.concatenate([paths.obs, paths.next_obs[:, -1:]], axis=1)[:take])
         xy.append(paths.xy[:take])
     return Rollouts(skills=skills, obs=np.concatenate(obs), xy=np.concatenate(xy))

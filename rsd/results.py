@@ -60,12 +60,6 @@ def cover_column(protocol: str) -> str:
     return f"eval_cover_coords_{protocol}"
 
 
-#: Columns common to every eval.parquet row, then those of each task (the other task's are null).
-EVAL_COMMON_COLUMNS = ("run", "env", "method", "seed", "epoch", "env_steps", "task", "protocol", "index",
-                       "evaluated_at")
-EVAL_COVER_COLUMNS = ("skill", "cell_x", "cell_y", "final_x", "final_y")
-EVAL_GOAL_COLUMNS = ("goal_x", "goal_y", "final_distance", "success", "arrival_step", "threshold",
-                     "success_rule", "final_x", "final_y")
 #: The key of one evaluation inside eval.parquet.
 EVAL_KEY = ("run", "epoch", "task", "protocol", "success_rule")
 

@@ -29,9 +29,8 @@ from typing import IO, Any
 
 from rsd import config as config_mod
 from rsd.config import TrainConfig
-
-CONFIG_FILE = "config.json"
-METRICS_PARQUET = "metrics.parquet"
+from rsd.results import CONFIG_FILE
+from rsd.results import METRICS_FILE as METRICS_PARQUET
 METRICS_CSV = "metrics.csv"
 CHECKPOINT_DIR = "checkpoints"
 TENSORBOARD_DIR = "tensorboard"

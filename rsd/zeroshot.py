@@ -30,8 +30,8 @@ from numpy.typing import NDArray
 
 from rsd.collect import Collector
 from rsd.envs.maze import zero_shot_goals
-from rsd.evaluate import Rollouts, rollout
-from rsd.results import SUCCESS_RULES
+from rsd.evaluate import Rollouts, pad_rows, rollout
+from rsd.results import GOAL_PROTOCOLS, SUCCESS_RULES
 
 #: Zero-shot variants of each method (the first is the one a summary reports).
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -41,6 +41,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "diayn": ("diayn",),
     "dads": ("dads",),
 }
+assert sorted(v for vs in VARIANTS.values() for v in vs) == sorted(GOAL_PROTOCOLS)
 #: Success thresholds in native units (SPEC §8.2).
 THRESHOLDS = {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
 DADS_CANDIDATES = 1000
@@ -89,13 +90,11 @@ class GoalPolicy:
     def _first_skills(self, s0: torch.Tensor) -> torch.Tensor:
         s_g = goal_states(s0, self.goals)
         v = self.variant
-        if v == "rsd":
-            return self.method.represent(s_g).float()  # ψ(φ(s_g))
+        if v in ("rsd", "diayn"):
+            return self.method.represent(s_g).float()  # RSD: ψ(φ(s_g)); DIAYN: the mean of q(z | s_g)
         if v in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
             self.phi_goal = self.method.represent(s_g).float()
             return _normalize(self.phi_goal - self.method.represent(s0).float())
-        if v == "diayn":
-            return self.method.represent(s_g).float()
         if v == "dads":
             return self._dads_skills(s0)
         raise ValueError(f"unknown zero-shot variant {v!r}")
@@ -175,11 +174,8 @@ def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant
     policy = GoalPolicy(agent, method, variant, goal_xy[:b], seed=seed)
     parts = []
     for start in range(0, len(goal_xy), b):
-        chunk = goal_xy[start : start + b]
-        take = len(chunk)
-        if take < b:
-            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], b - take, axis=0)])
-        policy.reset(chunk)
+        take = len(goal_xy[start : start + b])
+        policy.reset(pad_rows(goal_xy[start : start + b], b))
         # The collector's skills are ignored by GoalPolicy; zeros of the right shape satisfy its checks.
         dummy = np.zeros((b, method.skill_dim), np.float32)
         r = rollout(collector, policy, dummy, deterministic=deterministic)
