@@ -128,6 +128,43 @@ class MLP(nn.Module):
         with torch.autocast(device_type=h.device.type, enabled=False):
             return self.output(h.to(self.output.weight.dtype))
 
+    def paired_forward(
+        self, x: Tensor, x_next: Tensor, extra: Tensor | None = None, paired: bool = True
+    ) -> tuple[Tensor, ...]:
+        """``(f(x), f(x_next))`` (and ``f(extra)`` if given) with f(x_next) − f(x) accurate under bf16.
+
+        Outside autocast this is one forward of the stacked rows. Under autocast, the pair is carried as a
+        base ``f(x)`` and a layer-by-layer difference: every hidden layer computes ``a = W·h`` (bf16) and
+        ``Δa = W·Δh`` (bf16, no bias) and forms ``Δh = σ(a + Δa) − σ(a)`` in fp32, so a bf16 rounding of the
+        base is shared by x and x_next and the difference keeps bf16's *relative* precision of Δ instead of
+        |f|'s (the plain bf16 forward rounds h(x) and h(x_next) independently, which blurs φ(s′) − φ(s) when
+        the step is small against |h|). Same matrix products as the stacked forward; a few more fp32
+        elementwise ops. ``extra`` rows (RSD's s0) ride along in the base products. Not for spectral-norm
+        layers (their forward runs a power iteration); those take the stacked forward, as does ``paired=False``.
+        """
+        n, n_next = x.shape[0], x_next.shape[0]
+        if n != n_next:
+            raise ValueError(f"paired_forward needs as many x as x_next rows, got {n} and {n_next}")
+        autocast_on = torch.is_autocast_enabled(x.device.type)
+        spectral = any(isinstance(m, SpectralLinear) for m in self.modules())
+        if not (paired and autocast_on) or spectral or not self.fp32_output:
+            rows = [x, x_next] if extra is None else [x, x_next, extra]
+            y = self(torch.cat(rows, dim=0))
+            return (y[:n], y[n : 2 * n]) if extra is None else (y[:n], y[n : 2 * n], y[2 * n :])
+        h = x if extra is None else torch.cat([x, extra], dim=0)
+        dh = (x_next - x).float()
+        for layer in self.hidden:
+            a = layer(h)  # bf16 under autocast
+            da = F.linear(dh, layer.weight)
+            a_pair = a[:n].float()
+            dh = self.activation(a_pair + da.float()) - self.activation(a_pair)
+            h = self.activation(a)
+        with torch.autocast(device_type=x.device.type, enabled=False):
+            y = self.output(h.float())
+            dy = F.linear(dh, self.output.weight)
+        y_pair = y[:n]
+        return (y_pair, y_pair + dy) if extra is None else (y_pair, y_pair + dy, y[n:])
+
 
 def _at_least_fp32(t: Tensor) -> Tensor:
     return t.float() if t.dtype in (torch.bfloat16, torch.float16) else t
@@ -255,6 +292,12 @@ class Encoder(nn.Module):
     def mean(self, obs: Tensor) -> Tensor:
         """φ(s), fp32 (the output layer runs outside autocast)."""
         return self.mean_net(obs)
+
+    def mean_pair(
+        self, obs: Tensor, next_obs: Tensor, extra: Tensor | None = None, paired: bool = True
+    ) -> tuple[Tensor, ...]:
+        """(φ(s), φ(s′)[, φ(extra)]) with an accurate φ(s′) − φ(s) under bf16 (:meth:`MLP.paired_forward`)."""
+        return self.mean_net.paired_forward(obs, next_obs, extra, paired)
 
     def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """(mean, log σ) with log σ ≥ log 1e-6, fp32."""

@@ -1,6 +1,7 @@
 """TrainConfig: presets, auto values, validation, typed overrides, hashing, (de)serialisation."""
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -15,6 +16,7 @@ DESIGN_FIELDS = {
     # name: (type, default) exactly as in the training design
     "env": (str, "pointmaze-large"), "method": (str, "rsd"), "preset": (str, "cpu"), "seed": (int, 0),
     "device": (str, "cpu"), "precision": (str, "fp32"), "bf16_representation": (bool, False),
+    "bf16_pair_differences": (bool, True),
     "out": (str, "runs"), "tensorboard": (bool, False),
     "torch_threads": (int, 0), "eval_protocols": (str, "authors"), "eval_zero_shot": (bool, False),
     "eval_success_rule": (str, "early-stop"), "eval_pictures": (bool, False),
@@ -279,6 +281,18 @@ def test_config_hash_sees_every_other_field(name):
     else:
         new = value + "x"
     assert C.config_hash(a) != C.config_hash(dataclasses.replace(a, **{name: new}))
+
+
+def test_a_field_added_later_leaves_old_hashes_alone_at_its_default():
+    """A run folder written before `bf16_pair_differences` existed keeps its hash (its checkpoints resume);
+    setting the field away from its default does change the hash."""
+    cfg = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large"))
+    before = {n: getattr(cfg, n) for n in C.hashed_fields() if n not in C.HASHED_ONLY_IF_CHANGED}
+    old_hash = hashlib.sha256(json.dumps(before, sort_keys=True).encode()).hexdigest()
+    assert C.config_hash(cfg) == old_hash
+    old_folder = {k: v for k, v in C.to_dict(cfg).items() if k not in C.HASHED_ONLY_IF_CHANGED}
+    assert C.config_hash(C.from_dict(old_folder)) == old_hash
+    assert C.config_hash(dataclasses.replace(cfg, bf16_pair_differences=False)) != old_hash
 
 
 def test_dict_round_trip_through_json():

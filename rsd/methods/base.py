@@ -147,6 +147,10 @@ class Method(abc.ABC):
         bf16 = self.cfg.precision == "bf16" and getattr(self.cfg, "bf16_representation", False)
         return autocast("bf16" if bf16 else "fp32", self.device)
 
+    def paired(self) -> bool:
+        """Whether :meth:`rsd.nets.Encoder.mean_pair` carries φ(s′) as a difference (`bf16_pair_differences`)."""
+        return bool(getattr(self.cfg, "bf16_pair_differences", True))
+
     @abc.abstractmethod
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """[n, d] float32 skills from the method's prior."""

@@ -54,10 +54,8 @@ class METRA(Method):
         return unit_vector_skills(n, self.skill_dim, rng)
 
     def _phi_pair(self, batch: Batch) -> tuple[Tensor, Tensor]:
-        n = batch.size
         with self.autocast():
-            phi = self.encoder.mean(torch.cat([batch.obs, batch.next_obs], dim=0))
-        return phi[:n], phi[n:]
+            return self.encoder.mean_pair(batch.obs, batch.next_obs, paired=self.paired())
 
     def update_representation(self, batch: Batch) -> dict[str, float]:
         phi_s, phi_next = self._phi_pair(batch)

@@ -88,9 +88,9 @@ class RSD(Method):
 
     def update_representation(self, batch: Batch) -> dict[str, float]:
         cfg = self.cfg
-        n = batch.size
-        psi_all = self._psi(torch.cat([batch.obs, batch.next_obs, batch.s0], dim=0))
-        psi_s, psi_next, psi_0 = psi_all[:n], psi_all[n : 2 * n], psi_all[2 * n :]
+        with self.autocast():
+            phi_s, phi_next, phi_0 = self.encoder.mean_pair(batch.obs, batch.next_obs, batch.s0, self.paired())
+        psi_s, psi_next, psi_0 = (psi(p, cfg.max_path_length) for p in (phi_s, phi_next, phi_0))
         terms = rsd_phi_terms(psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack)
         lam = self.dual.value()
         loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)
@@ -112,11 +112,10 @@ class RSD(Method):
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:
-        n = batch.size
-        psi_both = self._psi(torch.cat([batch.obs, batch.next_obs], dim=0))
-        return rsd_reward(
-            psi_both[:n], psi_both[n:], batch.skills, self.cfg.max_path_length, self.cfg.repr_max_step
-        )
+        with self.autocast():
+            phi_s, phi_next = self.encoder.mean_pair(batch.obs, batch.next_obs, paired=self.paired())
+        t = self.cfg.max_path_length
+        return rsd_reward(psi(phi_s, t), psi(phi_next, t), batch.skills, t, self.cfg.repr_max_step)
 
     @torch.no_grad()
     def represent(self, obs: Tensor) -> Tensor:
