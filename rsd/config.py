@@ -74,18 +74,19 @@ class TrainConfig:
     )
     bf16_representation: bool = _f(
         False,
-        "with precision bf16, run the representation nets (φ; DIAYN's q, DADS's skill dynamics) in bf16 too. "
-        "Off by default: bf16 hidden features blur φ(s')−φ(s) at the 1/T step size RSD's constraint works at "
-        "(cpu preset, seed 0, evaluations at epochs 40-80: CoverCoords 22-32 with it on vs 40-44 in fp32); policy and "
-        "Q stay bf16",
+        "with precision bf16, run every representation net (φ; DIAYN's q, DADS's skill dynamics) in bf16. RSD's and "
+        "METRA's φ run bf16 anyway with bf16_paired_phi; with that off this is the plain bf16 forward, which blurs "
+        "φ(s')−φ(s) at the 1/T step size RSD's constraint works at (cpu preset, seed 0, evaluations at epochs "
+        "40-80: CoverCoords 22-32 vs 40-44 in fp32); policy and Q run bf16 either way",
         "run",
     )
-    bf16_pair_differences: bool = _f(
+    bf16_paired_phi: bool = _f(
         True,
-        "when φ runs in bf16 (bf16_representation), carry φ(s') as φ(s) plus a difference propagated layer by "
-        "layer (rsd.nets.MLP.paired_forward), so φ(s')−φ(s) keeps bf16's relative precision of the step instead "
-        "of |φ|'s (median error of Δφ against fp64 at |φ|≈40-80: 1.5-3 % paired vs 95 % plain bf16). Same matrix "
-        "products; false = the plain bf16 forward",
+        "with precision bf16, run RSD's and METRA's φ in bf16 too, with φ(s') carried as φ(s) plus a difference "
+        "propagated layer by layer (rsd.nets.MLP.paired_forward) so φ(s')−φ(s) keeps bf16's relative precision of "
+        "the step instead of |φ|'s (median error of Δφ against fp64 at |φ|≈40-80: 1.5-3 % paired vs 95 % plain "
+        "bf16). Same matrix products as a plain bf16 forward. false = φ in fp32 (or plain bf16 with "
+        "bf16_representation). Runs written before this field existed read it as false",
         "run",
     )
     out: str = _f("runs", "folder under which the run folder {env}__{method}__{seed}__{time} is created", "run")
@@ -466,20 +467,27 @@ def to_dict(cfg: TrainConfig) -> dict[str, Any]:
 def from_dict(data: dict[str, Any]) -> TrainConfig:
     """TrainConfig from :func:`to_dict` output; unknown keys or wrong types raise ConfigError.
 
-    Keys missing from ``data`` (a config written before a field existed) take the dataclass default.
+    Keys missing from ``data`` (a config written before a field existed) take the dataclass default, or the
+    field's :data:`LEGACY_VALUES` entry where its default changed what a run does.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"a config must be a JSON object; got {type(data).__name__}")
-    values = {}
+    values = {k: v for k, v in LEGACY_VALUES.items() if k not in data}
     for key, value in data.items():
         _check_key(key)
         values[key] = _check_type(key, value)
     return TrainConfig(**values)
 
 
-#: Fields added after runs were already being written: they enter :func:`config_hash` only when they differ
-#: from their default, so a checkpoint written before the field existed still matches its own run folder.
-HASHED_ONLY_IF_CHANGED: frozenset[str] = frozenset({"bf16_pair_differences"})
+#: Fields added after runs were already being written, with the value that reproduces what such a run did:
+#: :func:`from_dict` reads a config without the field with it, and the field enters :func:`config_hash` only
+#: when it differs from it, so a run folder written before the field existed keeps its hash and behaviour.
+LEGACY_VALUES: dict[str, Any] = {"bf16_paired_phi": False}
+
+
+#: Switches that only act under precision bf16, and the value an fp32 run hashes them as (the value they had
+#: before their default changed), so an fp32 run's hash does not depend on them.
+BF16_ONLY_HASHED_AS: dict[str, Any] = {"bf16_representation": False}
 
 
 def hashed_fields() -> tuple[str, ...]:
@@ -493,8 +501,11 @@ def config_hash(cfg: TrainConfig) -> str:
     payload = {
         name: getattr(resolved, name)
         for name in hashed_fields()
-        if name not in HASHED_ONLY_IF_CHANGED or getattr(resolved, name) != FIELD_DEFAULTS[name]
+        if name not in LEGACY_VALUES or getattr(resolved, name) != LEGACY_VALUES[name]
     }
+    if resolved.precision == "fp32":  # bf16-only switches change nothing in an fp32 run
+        payload.update(BF16_ONLY_HASHED_AS)
+        payload.pop("bf16_paired_phi", None)
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 

@@ -16,7 +16,7 @@ DESIGN_FIELDS = {
     # name: (type, default) exactly as in the training design
     "env": (str, "pointmaze-large"), "method": (str, "rsd"), "preset": (str, "cpu"), "seed": (int, 0),
     "device": (str, "cpu"), "precision": (str, "fp32"), "bf16_representation": (bool, False),
-    "bf16_pair_differences": (bool, True),
+    "bf16_paired_phi": (bool, True),
     "out": (str, "runs"), "tensorboard": (bool, False),
     "torch_threads": (int, 0), "eval_protocols": (str, "authors"), "eval_zero_shot": (bool, False),
     "eval_success_rule": (str, "early-stop"), "eval_pictures": (bool, False),
@@ -272,7 +272,8 @@ def test_config_hash_ignores_resume_mutable_fields():
 
 @pytest.mark.parametrize("name", C.hashed_fields())
 def test_config_hash_sees_every_other_field(name):
-    a = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large"))
+    # the bf16-only switches are seen in a bf16 run (test_bf16_switches_do_not_change_an_fp32_hash)
+    a = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large", precision="bf16"))
     value = getattr(a, name)
     if isinstance(value, bool):
         new = not value
@@ -283,16 +284,27 @@ def test_config_hash_sees_every_other_field(name):
     assert C.config_hash(a) != C.config_hash(dataclasses.replace(a, **{name: new}))
 
 
-def test_a_field_added_later_leaves_old_hashes_alone_at_its_default():
-    """A run folder written before `bf16_pair_differences` existed keeps its hash (its checkpoints resume);
-    setting the field away from its default does change the hash."""
-    cfg = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large"))
-    before = {n: getattr(cfg, n) for n in C.hashed_fields() if n not in C.HASHED_ONLY_IF_CHANGED}
-    old_hash = hashlib.sha256(json.dumps(before, sort_keys=True).encode()).hexdigest()
-    assert C.config_hash(cfg) == old_hash
-    old_folder = {k: v for k, v in C.to_dict(cfg).items() if k not in C.HASHED_ONLY_IF_CHANGED}
-    assert C.config_hash(C.from_dict(old_folder)) == old_hash
-    assert C.config_hash(dataclasses.replace(cfg, bf16_pair_differences=False)) != old_hash
+def test_a_field_added_later_keeps_old_run_folders_as_they_were():
+    """A config.json written before `bf16_paired_phi` existed is read with its legacy value (false: φ in fp32,
+    what such a run did) and keeps its hash, so its checkpoints resume; a new run's value enters the hash."""
+    new = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large", precision="bf16"))
+    assert new.bf16_paired_phi is True
+    old_folder = {k: v for k, v in C.to_dict(new).items() if k not in C.LEGACY_VALUES}
+    old = C.from_dict(old_folder)
+    assert old.bf16_paired_phi is False
+    payload = {n: getattr(old, n) for n in C.hashed_fields() if n not in C.LEGACY_VALUES}
+    assert C.config_hash(old) == hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+    assert C.config_hash(new) != C.config_hash(old)
+
+
+def test_bf16_switches_do_not_change_an_fp32_hash():
+    fp32 = C.resolve(C.make_config("cpu", "rsd", "pointmaze-large"))
+    for change in ({"bf16_representation": True}, {"bf16_paired_phi": False}):
+        assert C.config_hash(dataclasses.replace(fp32, **change)) == C.config_hash(fp32), change
+    # an fp32 run hashes as every fp32 run folder written before the bf16 switches' defaults settled
+    old = {n: getattr(fp32, n) for n in C.hashed_fields() if n not in C.LEGACY_VALUES}
+    old["bf16_representation"] = False
+    assert C.config_hash(fp32) == hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
 
 
 def test_dict_round_trip_through_json():

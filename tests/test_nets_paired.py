@@ -124,3 +124,30 @@ def test_unequal_pair_rows_are_refused():
     enc = _encoder(16)
     with pytest.raises(ValueError, match="as many x as x_next rows"):
         enc.mean_pair(torch.zeros(3, OBS), torch.zeros(4, OBS))
+
+
+# ---------------------------------------------------------------- which methods run φ paired
+
+
+@pytest.mark.parametrize(
+    "method, precision, overrides, expect_bf16, expect_paired",
+    [
+        ("rsd", "bf16", {}, True, True),
+        ("metra", "bf16", {}, True, True),
+        ("lsd", "bf16", {}, False, False),  # spectral norm: plain forward, so fp32 unless asked
+        ("lsd", "bf16", {"bf16_representation": True}, True, False),
+        ("diayn", "bf16", {}, False, False),
+        ("rsd", "bf16", {"bf16_paired_phi": False}, False, False),
+        ("rsd", "bf16", {"bf16_paired_phi": False, "bf16_representation": True}, True, False),
+        ("rsd", "fp32", {}, False, True),  # paired requested, but outside autocast it is the plain forward
+    ],
+)
+def test_methods_choose_the_representation_precision(method, precision, overrides, expect_bf16, expect_paired):
+    from rsd.config import make_config, resolve
+    from rsd.methods import make_method
+
+    cfg = resolve(make_config("cpu", method, "pointmaze-large", precision=precision, hidden_dim=16, **overrides))
+    m = make_method(method, cfg, OBS, 6, 2, "cpu")
+    with m.autocast():
+        assert torch.is_autocast_enabled("cpu") is expect_bf16
+    assert m.paired() is expect_paired

@@ -27,17 +27,19 @@ from rsd.smoke import UniformRandomPolicy
 from rsd.trainer import train
 
 #: (method, precision) -> epochs of 4,800 env steps
-BUDGET = {("rsd", "fp32"): 80, ("metra", "fp32"): 40, ("metra", "bf16"): 40}
+BUDGET = {("rsd", "fp32"): 80, ("rsd", "bf16"): 80, ("metra", "fp32"): 40, ("metra", "bf16"): 40}
 EVAL_EVERY = 10
 #: CoverCoords at epochs 10, 20, … of these exact runs when the test was written (for the record; not asserted).
+#: bf16 runs φ in bf16 with the paired difference (`bf16_paired_phi`, on by default). Before it, RSD's φ ran
+#: fp32 under bf16 and RSD reached [6, 10, 28, 18, 25, 31, 32, 29] (value estimates bf16) or
+#: [18, 23, 27, 27, 28, 28, 24, 27] (fp32), below the bar; φ in plain bf16 22-32 in the second half.
+#: Over seeds 1-3 (1 torch thread) the mean of epochs 50-80 was fp32 17.3 / 26.3 / 28.8, bf16 with φ fp32
+#: 19.3 / 21.8 / 26.8, bf16 paired 17.8 / 32.0 / SEED3 (README, "Training speed").
 LEARNED = {
     ("rsd", "fp32"): [19, 26, 28, 44, 40, 41, 44, 43],
+    ("rsd", "bf16"): [25, 32, 32, 46, 53, 44, 47, 44],
     ("metra", "fp32"): [36, 48, 42, 39],
 }
-#: RSD under bf16 is not asserted: it does not reach the bar within this budget. Same seed and config:
-#: [6, 10, 28, 18, 25, 31, 32, 29] (best of the second half 32 < 1.4 × 23), and with the value estimates in
-#: fp32 as now [18, 23, 27, 27, 28, 28, 24, 27]; with φ in bf16 too (bf16_representation) 22-32 in the second half.
-#: The gap is open (README, "Training speed").
 #: "clearly above": at least 40 % more cells than the random policy
 MARGIN = 1.4
 

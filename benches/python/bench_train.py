@@ -5,7 +5,7 @@ for every env × size × precision asked for, and prints one markdown table plus
 
     python benches/python/bench_train.py [--envs pointmaze-large,antmaze-large] [--sizes cpu,paper]
         [--precisions fp32,bf16] [--methods sb3,metra,rsd] [--epochs 3] [--warmup 1] [--threads N]
-        [--device cpu] [--json out.json] [--no-cover] [--no-extend-rsd] [--quick]
+        [--device cpu] [--json out.json] [--no-cover] [--no-extend-rsd] [--set KEY=VALUE ...] [--quick]
 
 What one "epoch" is, on both sides (numbers taken from our config so both agree): B = 16 envs × T = 300
 steps = 4,800 env steps, then G = 150 gradient steps on minibatches of `batch_size`.
@@ -79,7 +79,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rsd.config import make_config, resolve, validate
+from rsd.config import ConfigError, apply_overrides, make_config, parse_override, resolve, validate
 
 SIZES = ("cpu", "paper")
 METHODS = ("sb3", "metra", "rsd")
@@ -106,8 +106,11 @@ def default_threads() -> int:
 
 
 def build_config(method: str, env: str, size: str, precision: str, threads: int, device: str, seed: int,
-                 n_epochs: int, out: str) -> Any:
-    """Our config for `size`; SB3 reads its sizes from the same object (method 'sb3' → a metra config)."""
+                 n_epochs: int, out: str, overrides_ours: tuple[str, ...] = ()) -> Any:
+    """Our config for `size`; SB3 reads its sizes from the same object (method 'sb3' → a metra config).
+
+    ``overrides_ours`` (``--set key=value``) apply to our methods only, after the benchmark's own settings.
+    """
     preset = "cpu" if size in ("cpu", "quick") else "paper"
     overrides: dict[str, Any] = dict(QUICK_OVERRIDES) if size == "quick" else {}
     base = make_config(preset, "metra" if method == "sb3" else method, env, **overrides)
@@ -115,6 +118,8 @@ def build_config(method: str, env: str, size: str, precision: str, threads: int,
                       precision=precision, torch_threads=threads, eval_every=0, checkpoint_every=10**9,
                       min_buffer_size=base.batch_size,
                       total_env_steps=max(1, n_epochs) * base.trajectories_per_epoch * base.max_path_length)
+    if method != "sb3":
+        cfg = apply_overrides(cfg, list(overrides_ours))
     cfg = resolve(cfg)
     validate(cfg)
     return cfg
@@ -183,7 +188,8 @@ def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Na
 
     n_epochs = args.warmup + args.epochs
     with tempfile.TemporaryDirectory(prefix="bench_train_") as out:
-        cfg = build_config(method, env, size, precision, args.threads, args.device, args.seed, n_epochs, out)
+        cfg = build_config(method, env, size, precision, args.threads, args.device, args.seed, n_epochs, out,
+                           tuple(args.set))
         torch.set_num_threads(args.threads)
         trainer = Trainer(cfg, RunDir.create(cfg))
         res = Result(env, size, precision, method, torch.get_num_threads(),
@@ -471,6 +477,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-cover", action="store_true", help="skip RSD's CoverCoords evaluation")
     ap.add_argument("--no-extend-rsd", action="store_true",
                     help="do not run RSD past --epochs to time a generator boundary")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="config overrides for our methods (not SB3), e.g. bf16_paired_phi=false")
     ap.add_argument("--quick", action="store_true",
                     help="tiny networks and paths, 1 warm-up + 1 timed epoch: a smoke check in seconds")
     args = ap.parse_args(argv)
@@ -484,6 +492,11 @@ def main(argv: list[str] | None = None) -> None:
         args.epochs, args.warmup = 1, 1
     if args.epochs < 1 or args.warmup < 0 or args.threads < 1:
         raise SystemExit("need --epochs >= 1, --warmup >= 0, --threads >= 1")
+    try:
+        for item in args.set:
+            parse_override(item)
+    except ConfigError as e:
+        raise SystemExit(f"--set: {e}") from None
     torch.set_num_threads(args.threads)
     sb3_version = None
     if "sb3" in methods:
@@ -496,7 +509,8 @@ def main(argv: list[str] | None = None) -> None:
 
     print(f"torch {torch.__version__}, SB3 {sb3_version}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cpus, torch threads {args.threads} (both sides), device {args.device}; "
-          f"{args.warmup} warm-up + {args.epochs} timed epoch(s) per run", flush=True)
+          f"{args.warmup} warm-up + {args.epochs} timed epoch(s) per run"
+          + (f"; ours with {' '.join(args.set)}" if args.set else ""), flush=True)
     results: list[Result] = []
     for env in envs:
         for size in sizes:

@@ -142,14 +142,21 @@ class Method(abc.ABC):
         self.modules: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
 
+    #: Whether the method's φ goes through :meth:`rsd.nets.Encoder.mean_pair` (RSD, METRA; not LSD, whose
+    #: spectral-norm layers take the plain forward), so that `bf16_paired_phi` applies to it.
+    pairs_phi: bool = False
+
     def autocast(self) -> AbstractContextManager[object]:
-        """bf16 autocast for the representation nets only with `bf16_representation` (see its doc)."""
-        bf16 = self.cfg.precision == "bf16" and getattr(self.cfg, "bf16_representation", False)
+        """bf16 autocast for the representation nets under precision bf16 with `bf16_representation`, or with
+        `bf16_paired_phi` for a method whose φ runs paired (see both fields' docs); fp32 otherwise."""
+        bf16 = self.cfg.precision == "bf16" and (
+            getattr(self.cfg, "bf16_representation", False) or self.paired()
+        )
         return autocast("bf16" if bf16 else "fp32", self.device)
 
     def paired(self) -> bool:
-        """Whether :meth:`rsd.nets.Encoder.mean_pair` carries φ(s′) as a difference (`bf16_pair_differences`)."""
-        return bool(getattr(self.cfg, "bf16_pair_differences", True))
+        """Whether φ(s′) is carried as φ(s) plus a difference under bf16 (`bf16_paired_phi`)."""
+        return self.pairs_phi and bool(getattr(self.cfg, "bf16_paired_phi", False))
 
     @abc.abstractmethod
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -38,6 +38,11 @@ class METRA(Method):
     spectral_norm = False
     dual_constraint = True
 
+    @property
+    def pairs_phi(self) -> bool:  # type: ignore[override]
+        # spectral-norm layers (LSD) run a power iteration per forward: they take the plain forward
+        return not self.spectral_norm
+
     def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
         super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
         self.encoder: Encoder = self._register(

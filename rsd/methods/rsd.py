@@ -65,6 +65,7 @@ def rsd_reward(
 
 class RSD(Method):
     name = "rsd"
+    pairs_phi = True
 
     def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
         super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
