@@ -58,3 +58,11 @@ def test_quick_run_prints_a_finite_row_per_method(tmp_path):
     rsd = [r for r in data["results"] if r["method"] == "rsd"]
     assert all(r["summary"]["boundaries"] >= 1 for r in rsd)  # the generator's stage boundary was timed
     assert all(isinstance(r["cover_coords"], int) for r in rsd)
+
+
+def test_a_bad_set_override_is_refused_before_any_run():
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--set", "no_such_field=1"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert "--set" in proc.stderr and "no_such_field" in proc.stderr
+    assert "| " not in proc.stdout

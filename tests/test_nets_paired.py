@@ -151,3 +151,4 @@ def test_methods_choose_the_representation_precision(method, precision, override
     with m.autocast():
         assert torch.is_autocast_enabled("cpu") is expect_bf16
     assert m.paired() is expect_paired
+

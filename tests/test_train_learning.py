@@ -30,16 +30,23 @@ from rsd.trainer import train
 BUDGET = {("rsd", "fp32"): 80, ("rsd", "bf16"): 80, ("metra", "fp32"): 40, ("metra", "bf16"): 40}
 EVAL_EVERY = 10
 #: CoverCoords at epochs 10, 20, … of these exact runs when the test was written (for the record; not asserted).
-#: bf16 runs φ in bf16 with the paired difference (`bf16_paired_phi`, on by default). Before it, RSD's φ ran
-#: fp32 under bf16 and RSD reached [6, 10, 28, 18, 25, 31, 32, 29] (value estimates bf16) or
-#: [18, 23, 27, 27, 28, 28, 24, 27] (fp32), below the bar; φ in plain bf16 22-32 in the second half.
-#: Over seeds 1-3 (1 torch thread) the mean of epochs 50-80 was fp32 17.3 / 26.3 / 28.8, bf16 with φ fp32
-#: 19.3 / 21.8 / 26.8, bf16 paired 17.8 / 32.0 / SEED3 (README, "Training speed").
+#: bf16 runs RSD's and METRA's φ in bf16 through the paired forward (`bf16_paired_phi`, on by default).
 LEARNED = {
     ("rsd", "fp32"): [19, 26, 28, 44, 40, 41, 44, 43],
     ("rsd", "bf16"): [25, 32, 32, 46, 53, 44, 47, 44],
     ("metra", "fp32"): [36, 48, 42, 39],
+    ("metra", "bf16"): [36, 31, 31, 35],
 }
+#: What this single-seed check is, and is not. Each assertion is a regression check of one exact run: on this
+#: machine it is deterministic, but RSD's coverage after 80 cpu-preset epochs varies more between seeds than
+#: between precisions, and any change of rounding starts another trajectory. Measured for RSD (1 torch thread,
+#: mean CoverCoords of epochs 50-80): seeds 1 / 2 / 3 fp32 17.3 / 26.3 / 28.8, bf16 paired 17.8 / 32.0 / 25.8,
+#: bf16 with φ in fp32 (the earlier default) 19.3 / 21.8 / 26.8 — seed 1 stays below the bar in every
+#: precision. A numerically equivalent variant of the paired forward (same gradients to three digits, see
+#: docs/precision.md) read [12, 9, 20, 32, 31, 26, 25, 31] for RSD bf16 on this seed (best 31, below the bar)
+#: and [9, 17, 28, 39] for METRA bf16. Before the paired forward, RSD bf16 with φ in fp32 read
+#: [18, 23, 27, 27, 28, 28, 24, 27] here. So a failure after a change of arithmetic calls for the multi-seed
+#: comparison (README, "Training speed"), not for a new seed.
 #: "clearly above": at least 40 % more cells than the random policy
 MARGIN = 1.4
 
