@@ -33,7 +33,7 @@ def _reference_step(enc: Encoder, s: torch.Tensor, s_next: torch.Tensor) -> torc
 
 
 def _median_rel_error(step: torch.Tensor, ref: torch.Tensor) -> float:
-    return float(((step.double() - ref).norm(dim=-1) / ref.norm(dim=-1)).median())
+    return float(((step.detach().double() - ref).norm(dim=-1) / ref.norm(dim=-1)).median())
 
 
 def test_outside_autocast_it_is_the_stacked_forward_bit_for_bit():
