@@ -84,7 +84,7 @@ class TrainConfig:
         True,
         "with precision bf16, run RSD's and METRA's φ in bf16 too, with φ(s') carried as φ(s) plus a difference "
         "propagated layer by layer (rsd.nets.MLP.paired_forward) so φ(s')−φ(s) keeps bf16's relative precision of "
-        "the step instead of |φ|'s (median error of Δφ against fp64 at |φ|≈40-80: 1.5-3 % paired vs 95 % plain "
+        "the step instead of |φ|'s (median error of Δφ against fp64 at |φ|≈40-80: 1.4-3.4 % paired vs 95-103 % plain "
         "bf16). Same matrix products as a plain bf16 forward. false = φ in fp32 (or plain bf16 with "
         "bf16_representation). Runs written before this field existed read it as false",
         "run",
