@@ -57,7 +57,9 @@ def test_quick_run_prints_a_finite_row_per_method(tmp_path):
         assert all(math.isfinite(v) for v in res["summary"].values())
     rsd = [r for r in data["results"] if r["method"] == "rsd"]
     assert all(r["summary"]["boundaries"] >= 1 for r in rsd)  # the generator's stage boundary was timed
-    assert all(isinstance(r["cover_coords"], int) for r in rsd)
+    for r in rsd:  # the mean of the evaluations (3 by default), and each one
+        assert len(r["cover_coords_each"]) == 3 and all(isinstance(v, int) for v in r["cover_coords_each"])
+        assert r["cover_coords"] == pytest.approx(sum(r["cover_coords_each"]) / 3)
 
 
 def test_a_bad_set_override_is_refused_before_any_run():

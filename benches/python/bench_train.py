@@ -5,7 +5,7 @@ for every env × size × precision asked for, and prints one markdown table plus
 
     python benches/python/bench_train.py [--envs pointmaze-large,antmaze-large] [--sizes cpu,paper]
         [--precisions fp32,bf16] [--methods sb3,metra,rsd] [--epochs 3] [--warmup 1] [--threads N]
-        [--device cpu] [--json out.json] [--no-cover] [--no-extend-rsd] [--set KEY=VALUE ...] [--quick]
+        [--device cpu] [--json out.json] [--no-cover] [--cover-evals 3] [--no-extend-rsd] [--set KEY=VALUE ...] [--quick]
 
 What one "epoch" is, on both sides (numbers taken from our config so both agree): B = 16 envs × T = 300
 steps = 4,800 env steps, then G = 150 gradient steps on minibatches of `batch_size`.
@@ -54,8 +54,9 @@ listed parts (buffer insertion, coverage bookkeeping, the ψ of the final states
 ms/grad step, epoch ratio the same for s/epoch; collect share = collect / s/epoch.
 
 The RSD rows at a non-paper size also evaluate CoverCoords after their epochs (authors protocol, 100
-trajectories, outside the timing; `--no-cover` skips it) for the fp32-vs-bf16 band check. After only a
-few epochs CoverCoords is near its random-policy level, so that check is a smoke test, not evidence.
+trajectories, the mean over `--cover-evals` evaluation seeds, outside the timing; `--no-cover` skips it) for
+the fp32-vs-bf16 band check. After only a few epochs CoverCoords is near its random-policy level, so that
+check is a smoke test, not evidence.
 
 Timing is wall clock (`time.perf_counter`); with `--device cuda` each epoch ends with a synchronise,
 but the split of our parts is not synchronised (it is what the trainer's `time_*` metrics report).
@@ -143,7 +144,8 @@ class Result:
     epochs: list[dict[str, float]] = field(default_factory=list)
     warmup_epochs: list[dict[str, float]] = field(default_factory=list)
     summary: dict[str, float] = field(default_factory=dict)
-    cover_coords: int | None = None
+    cover_coords: float | None = None
+    cover_coords_each: list[int] | None = None
     notes: list[str] = field(default_factory=list)
 
     def summarise(self) -> None:
@@ -232,7 +234,8 @@ def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Na
             if e > n_epochs:
                 res.notes.append(f"ran {e - n_epochs} extra epoch(s) to time a generator boundary")
             if method == "rsd" and size != "paper" and not args.no_cover:
-                res.cover_coords = rsd_cover_coords(trainer, cfg, args.seed)
+                res.cover_coords, res.cover_coords_each = rsd_cover_coords(trainer, cfg, args.seed,
+                                                                           args.cover_evals)
         finally:
             trainer.collector.close()
         del trainer
@@ -241,18 +244,23 @@ def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Na
     return res
 
 
-def rsd_cover_coords(trainer: Any, cfg: Any, seed: int) -> int:
-    """CoverCoords (authors protocol: 100 trajectories, skills ~ U[-1, 1]^d) of the trained policy, on its
-    own seeded envs inside a forked torch RNG, outside the timing."""
+def rsd_cover_coords(trainer: Any, cfg: Any, seed: int, evaluations: int) -> tuple[float, list[int]]:
+    """Mean CoverCoords (authors protocol: 100 trajectories, skills ~ U[-1, 1]^d) of the trained policy over
+    ``evaluations`` evaluation seeds, and each one; on its own seeded envs inside a forked torch RNG, outside
+    the timing. One evaluation of a fixed policy scatters by several cells, hence the mean."""
     from rsd.collect import Collector
     from rsd.evaluate import cover_coords
 
     devices = [trainer.device] if trainer.device.type == "cuda" else []
-    with torch.random.fork_rng(devices=devices), Collector.make(
-        cfg.env, cfg.trajectories_per_epoch, seed=10_000 + seed, max_episode_steps=cfg.max_path_length,
-        device=trainer.device,
-    ) as collector:
-        return int(cover_coords(collector, trainer.agent.act, trainer.skill_dim, seed=10_000 + seed).cover_coords)
+    values = []
+    for k in range(evaluations):
+        eval_seed = 10_000 + seed + 1_000 * k
+        with torch.random.fork_rng(devices=devices), Collector.make(
+            cfg.env, cfg.trajectories_per_epoch, seed=eval_seed, max_episode_steps=cfg.max_path_length,
+            device=trainer.device,
+        ) as collector:
+            values.append(int(cover_coords(collector, trainer.agent.act, trainer.skill_dim, seed=eval_seed).cover_coords))
+    return sum(values) / len(values), values
 
 
 # ---------------------------------------------------------------- SB3
@@ -447,7 +455,9 @@ def targets(results: list[Result]) -> list[dict[str, Any]]:
         diff = abs(other.cover_coords - r.cover_coords)
         out.append(dict(target="RSD CoverCoords bf16 in the fp32 band", where=f"{r.env}, {r.size}", met=diff <= band,
                         value=float(other.cover_coords), limit=band,
-                        text=f"fp32 {r.cover_coords}, bf16 {other.cover_coords} (band ±{band:.1f} cells = "
+                        text=f"fp32 {r.cover_coords:.1f} {r.cover_coords_each}, bf16 {other.cover_coords:.1f} "
+                             f"{other.cover_coords_each} (means of {len(r.cover_coords_each or [])} evaluations; "
+                             f"band ±{band:.1f} cells = "
                              f"max({COVER_BAND_CELLS}, {100 * COVER_BAND_FRACTION:.0f} % of fp32); "
                              f"after {len(r.epochs) + len(r.warmup_epochs)} epochs only)"))
     return out
@@ -475,6 +485,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the raw numbers (every epoch, the summaries, the targets) here")
     ap.add_argument("--no-cover", action="store_true", help="skip RSD's CoverCoords evaluation")
+    ap.add_argument("--cover-evals", type=int, default=3,
+                    help="evaluation seeds averaged for RSD's CoverCoords band check (default 3)")
     ap.add_argument("--no-extend-rsd", action="store_true",
                     help="do not run RSD past --epochs to time a generator boundary")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -490,8 +502,8 @@ def main(argv: list[str] | None = None) -> None:
     methods = _csv(args.methods, METHODS, "methods")
     if args.quick:
         args.epochs, args.warmup = 1, 1
-    if args.epochs < 1 or args.warmup < 0 or args.threads < 1:
-        raise SystemExit("need --epochs >= 1, --warmup >= 0, --threads >= 1")
+    if args.epochs < 1 or args.warmup < 0 or args.threads < 1 or args.cover_evals < 1:
+        raise SystemExit("need --epochs >= 1, --warmup >= 0, --threads >= 1, --cover-evals >= 1")
     try:
         for item in args.set:
             parse_override(item)
@@ -522,7 +534,7 @@ def main(argv: list[str] | None = None) -> None:
                        else run_ours(method, env, size, precision, args))
                 results.append(res)
                 note = f"; {'; '.join(res.notes)}" if res.notes else ""
-                cover = f", CoverCoords {res.cover_coords}" if res.cover_coords is not None else ""
+                cover = f", CoverCoords {res.cover_coords:.1f}" if res.cover_coords is not None else ""
                 print(f"  {env} {size} {precision} {method}: {res.summary['epoch']:.3f} s/epoch, "
                       f"{1e3 * res.summary['s_per_grad_step']:.2f} ms/grad step{cover} "
                       f"({time.perf_counter() - t0:.0f} s{note})", file=sys.stderr, flush=True)
