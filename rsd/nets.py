@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -194,6 +195,32 @@ def _tanh_log_prob_from_standard(z: Tensor, log_std: Tensor, action: Tensor) -> 
     return (normal - torch.log(1.0 - action.square() + TANH_EPS)).sum(dim=-1)
 
 
+class _Bf16TanhViaFp32(torch.autograd.Function):
+    """tanh of a bf16 CPU tensor computed in fp32 (in place) and rounded: the same bits as ``torch.tanh`` on
+    bf16 (checked for every finite bf16 value) and, with tanh's own backward ``tanh_backward(grad, output)``,
+    the same gradients. This CPU's bf16 tanh kernel is ~4× slower than its fp32 one; this is 2.0× faster
+    forward and 1.2× forward + backward at 1024 × 1024 (`python benches/python/bench_bf16_tanh.py`)."""
+
+    @staticmethod
+    def forward(ctx: Any, x: Tensor) -> Tensor:  # type: ignore[override]
+        y = x.float().tanh_().to(x.dtype)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> Tensor:  # type: ignore[override]
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
+def policy_tanh(x: Tensor) -> Tensor:
+    """The policy trunk's activation: :class:`_Bf16TanhViaFp32` for bf16 on the CPU, ``torch.tanh`` otherwise."""
+    if x.dtype == torch.bfloat16 and x.device.type == "cpu":
+        out: Tensor = _Bf16TanhViaFp32.apply(x)
+        return out
+    return torch.tanh(x)
+
+
 class TanhGaussianPolicy(nn.Module):
     """π(a | [s, z]): shared tanh trunk, mean and log-std heads (one fused linear), TanhNormal output."""
 
@@ -205,7 +232,7 @@ class TanhGaussianPolicy(nn.Module):
             2 * action_dim,
             hidden_dim,
             hidden_layers,
-            torch.tanh,
+            policy_tanh,
             nn.init.xavier_uniform_,
             output_init=None,
             # bf16 rounding of the action mean/log-std (2^-9 relative) is harmless, unlike for φ and Q, and
