@@ -15,6 +15,7 @@ from rsd.nets import (
     TwinQ,
     autocast,
     diagonal_normal_log_prob,
+    policy_tanh,
     tanh_normal_log_prob,
 )
 
