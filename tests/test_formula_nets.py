@@ -42,7 +42,7 @@ def test_policy_init_follows_the_authors():
     for half in head.split(a):
         assert abs(half.std().item() / expected_std - 1) < 0.1
     assert torch.count_nonzero(policy.net.output.bias) == 0
-    assert policy.net.activation is torch.tanh
+    assert policy.net.activation is policy_tanh  # the bits of torch.tanh (tests/test_nets_policy_tanh.py)
 
 
 def test_q_init_is_xavier_normal_relu():
