@@ -74,8 +74,9 @@ def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, determi
     b = collector.num_envs
     obs, xy = [], []
     for start in range(0, len(skills), b):
-        take = len(skills[start : start + b])
-        paths = collector.collect(policy, pad_rows(skills[start : start + b], b), deterministic=deterministic)
+        chunk = skills[start : start + b]
+        take = len(chunk)
+        paths = collector.collect(policy, pad_rows(chunk, b), deterministic=deterministic)
         obs.append(np.concatenate([paths.obs, paths.next_obs[:, -1:]], axis=1)[:take])
         xy.append(paths.xy[:take])
     return Rollouts(skills=skills, obs=np.concatenate(obs), xy=np.concatenate(xy))

@@ -110,6 +110,7 @@ class MLP(nn.Module):
         self.output = _linear(sizes[-1], out_dim, spectral_norm)
         self.activation = activation
         self.fp32_output = fp32_output
+        self.spectral_norm = spectral_norm
         if output_init is not None:
             output_init(self.output.weight)
         nn.init.zeros_(self.output.bias)
@@ -147,8 +148,7 @@ class MLP(nn.Module):
         if n != n_next:
             raise ValueError(f"paired_forward needs as many x as x_next rows, got {n} and {n_next}")
         autocast_on = torch.is_autocast_enabled(x.device.type)
-        spectral = any(isinstance(m, SpectralLinear) for m in self.modules())
-        if not (paired and autocast_on) or spectral or not self.fp32_output:
+        if not (paired and autocast_on) or self.spectral_norm or not self.fp32_output:
             rows = [x, x_next] if extra is None else [x, x_next, extra]
             y = self(torch.cat(rows, dim=0))
             return (y[:n], y[n : 2 * n]) if extra is None else (y[:n], y[n : 2 * n], y[2 * n :])

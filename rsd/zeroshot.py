@@ -174,8 +174,9 @@ def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant
     policy = GoalPolicy(agent, method, variant, goal_xy[:b], seed=seed)
     parts = []
     for start in range(0, len(goal_xy), b):
-        take = len(goal_xy[start : start + b])
-        policy.reset(pad_rows(goal_xy[start : start + b], b))
+        chunk = goal_xy[start : start + b]
+        take = len(chunk)
+        policy.reset(pad_rows(chunk, b))
         # The collector's skills are ignored by GoalPolicy; zeros of the right shape satisfy its checks.
         dummy = np.zeros((b, method.skill_dim), np.float32)
         r = rollout(collector, policy, dummy, deterministic=deterministic)

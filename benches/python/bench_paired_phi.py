@@ -19,11 +19,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
 
 import numpy as np
 import torch
+from _timing import median_us
 
 from rsd.batch import Batch
 from rsd.config import make_config, resolve
@@ -60,20 +59,7 @@ def step_ms(width: int, mode: str, repeats: int) -> float:
 
     for _ in range(3):
         one()
-    calls = max(1, int(0.3 / max(1e-4, _time(one))))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            one()
-        times.append((time.perf_counter() - t0) / calls)
-    return 1e3 * statistics.median(times)
-
-
-def _time(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+    return median_us(one, repeats, min_batch_s=0.3) / 1e3
 
 
 def step_error(width: int, mode: str) -> float:
