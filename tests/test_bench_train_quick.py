@@ -68,3 +68,53 @@ def test_a_bad_set_override_is_refused_before_any_run():
     assert proc.returncode != 0
     assert "--set" in proc.stderr and "no_such_field" in proc.stderr
     assert "| " not in proc.stdout
+
+
+def _load_bench_module():
+    spec = importlib.util.spec_from_file_location("bench_train", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_train"] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_band_check_widens_with_the_scatter_between_training_seeds():
+    bench = _load_bench_module()
+
+    def runs(precision, values):
+        return bench.BandRuns("pointmaze-large", "cpu", precision, 30, [0, 1, 2], list(values),
+                              [[int(v)] for v in values])
+
+    # scattered seeds: the 15-cell difference is within 2 × SE (√(100/3 + 100/3) = 8.2 → band 16.3)
+    wide = bench.band_check(runs("fp32", [10, 20, 30]), runs("bf16", [25, 35, 45]))
+    assert wide["met"] is True and wide["limit"] == pytest.approx(2 * math.sqrt(200 / 3))
+    # tight seeds: the band falls back to 4 cells and a 10-cell difference is outside it
+    tight = bench.band_check(runs("fp32", [20, 20.5, 21]), runs("bf16", [30, 30.5, 31]))
+    assert tight["met"] is False and tight["limit"] == pytest.approx(4.0)
+    assert "difference +10.0" in tight["text"]
+    # one seed each: no standard error, the fixed band only
+    one = bench.band_check(
+        bench.BandRuns("e", "cpu", "fp32", 5, [0], [40.0], [[40]]),
+        bench.BandRuns("e", "cpu", "bf16", 5, [0], [45.0], [[45]]),
+    )
+    assert one["limit"] == pytest.approx(6.0) and one["met"] is True  # 15 % of 40
+
+
+def test_cover_epochs_trains_separate_band_runs_per_seed(tmp_path):
+    out_json = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--envs", "pointmaze-large", "--methods", "rsd", "--threads", "1",
+         "--cover-epochs", "1", "--cover-seeds", "2", "--cover-evals", "1", "--json", str(out_json)],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads(out_json.read_text())
+    bands = {b["precision"]: b for b in data["bands"]}
+    assert set(bands) == {"fp32", "bf16"}
+    for b in bands.values():
+        assert b["seeds"] == [0, 1] and b["epochs"] == 1
+        assert len(b["cover_coords"]) == 2 and all(len(each) == 1 for each in b["cover_coords_each"])
+    # the timed runs are not evaluated when the band runs are
+    assert all(r["cover_coords"] is None for r in data["results"])
+    assert "RSD CoverCoords bf16 in the fp32 band: after 1 epoch, seeds [0, 1]" in proc.stdout
+    assert proc.stderr.count("band run pointmaze-large") == 4

@@ -5,7 +5,8 @@ for every env × size × precision asked for, and prints one markdown table plus
 
     python benches/python/bench_train.py [--envs pointmaze-large,antmaze-large] [--sizes cpu,paper]
         [--precisions fp32,bf16] [--methods sb3,metra,rsd] [--epochs 3] [--warmup 1] [--threads N]
-        [--device cpu] [--json out.json] [--no-cover] [--cover-evals 3] [--no-extend-rsd] [--set KEY=VALUE ...] [--quick]
+        [--device cpu] [--json out.json] [--no-cover] [--cover-evals 3] [--cover-epochs 0 --cover-seeds 3]
+        [--no-extend-rsd] [--set KEY=VALUE ...] [--quick]
 
 What one "epoch" is, on both sides (numbers taken from our config so both agree): B = 16 envs × T = 300
 steps = 4,800 env steps, then G = 150 gradient steps on minibatches of `batch_size`.
@@ -56,7 +57,10 @@ ms/grad step, epoch ratio the same for s/epoch; collect share = collect / s/epoc
 The RSD rows at a non-paper size also evaluate CoverCoords after their epochs (authors protocol, 100
 trajectories, the mean over `--cover-evals` evaluation seeds, outside the timing; `--no-cover` skips it) for
 the fp32-vs-bf16 band check. After only a few epochs CoverCoords is near its random-policy level, so that
-check is a smoke test, not evidence.
+check is a smoke test, not evidence. `--cover-epochs E` makes it a real check: for each env at a non-paper
+size, RSD is trained (untimed, same config as the timed runs) for E epochs from `--cover-seeds` training
+seeds (default 3) in each precision and evaluated the same way; the check compares the seed means, with a
+band of max(4 cells, 15 % of fp32, 2 × the standard error of the difference).
 
 Timing is wall clock (`time.perf_counter`); with `--device cuda` each epoch ends with a synchronise,
 but the split of our parts is not synchronised (it is what the trainer's `time_*` metrics report).
@@ -233,7 +237,7 @@ def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Na
                 e += 1
             if e > n_epochs:
                 res.notes.append(f"ran {e - n_epochs} extra epoch(s) to time a generator boundary")
-            if method == "rsd" and size != "paper" and not args.no_cover:
+            if method == "rsd" and size != "paper" and not args.no_cover and args.cover_epochs == 0:
                 res.cover_coords, res.cover_coords_each = rsd_cover_coords(trainer, cfg, args.seed,
                                                                            args.cover_evals)
         finally:
@@ -242,6 +246,82 @@ def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Na
         gc.collect()
     res.summarise()
     return res
+
+
+@dataclass
+class BandRuns:
+    """RSD trained, untimed, for ``epochs`` epochs from each of ``seeds``, and evaluated: the fp32-vs-bf16
+    CoverCoords band check with ``--cover-epochs``. ``cover_coords[i]`` is training seed i's mean over the
+    evaluation seeds, ``cover_coords_each[i]`` those evaluations."""
+
+    env: str
+    size: str
+    precision: str
+    epochs: int
+    seeds: list[int]
+    cover_coords: list[float] = field(default_factory=list)
+    cover_coords_each: list[list[int]] = field(default_factory=list)
+
+    @property
+    def mean(self) -> float:
+        return statistics.fmean(self.cover_coords)
+
+    def key(self) -> tuple[str, str]:
+        return self.env, self.size
+
+
+def run_band(env: str, size: str, precision: str, args: argparse.Namespace) -> BandRuns:
+    """``--cover-seeds`` RSD runs of ``--cover-epochs`` epochs (the timed runs' config, other seeds), each
+    evaluated as :func:`rsd_cover_coords` does."""
+    from rsd.runlog import RunDir
+    from rsd.trainer import Trainer
+
+    band = BandRuns(env, size, precision, args.cover_epochs, list(range(args.seed, args.seed + args.cover_seeds)))
+    for seed in band.seeds:
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory(prefix="bench_train_band_") as out:
+            cfg = build_config("rsd", env, size, precision, args.threads, args.device, seed, args.cover_epochs, out,
+                               tuple(args.set))
+            torch.set_num_threads(args.threads)
+            trainer = Trainer(cfg, RunDir.create(cfg))
+            try:
+                for _ in range(args.cover_epochs):
+                    row = trainer.run_epoch()
+                    trainer.epoch += 1
+                    bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
+                    if bad:
+                        raise FloatingPointError(f"band run {env} {precision} seed {seed}: non-finite {bad[0]}")
+                mean, each = rsd_cover_coords(trainer, cfg, seed, args.cover_evals)
+            finally:
+                trainer.collector.close()
+            del trainer
+            gc.collect()
+        band.cover_coords.append(mean)
+        band.cover_coords_each.append(each)
+        print(f"  band run {env} {size} {precision} rsd seed {seed}: {args.cover_epochs} epochs, CoverCoords "
+              f"{mean:.1f} {each} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+    return band
+
+
+def band_check(fp32: BandRuns, bf16: BandRuns) -> dict[str, Any]:
+    """The two precisions' seed means are in the same band when they differ by at most the larger of
+    ``COVER_BAND_CELLS``, ``COVER_BAND_FRACTION`` of the fp32 mean and (with ≥ 2 seeds each) twice the standard
+    error of the difference of the means — the scatter between training seeds is itself several cells."""
+    n_a, n_b = len(fp32.cover_coords), len(bf16.cover_coords)
+    se = (math.sqrt(statistics.variance(fp32.cover_coords) / n_a + statistics.variance(bf16.cover_coords) / n_b)
+          if n_a >= 2 and n_b >= 2 else 0.0)
+    band = max(COVER_BAND_CELLS, COVER_BAND_FRACTION * fp32.mean, 2.0 * se)
+    diff = bf16.mean - fp32.mean
+
+    def seeds(b: BandRuns) -> str:
+        return ", ".join(f"{v:.1f}" for v in b.cover_coords)
+
+    return dict(target="RSD CoverCoords bf16 in the fp32 band", where=f"{fp32.env}, {fp32.size}",
+                met=abs(diff) <= band, value=bf16.mean, limit=band,
+                text=f"after {fp32.epochs} epoch{'' if fp32.epochs == 1 else 's'}, seeds {fp32.seeds}: fp32 {fp32.mean:.1f} [{seeds(fp32)}], bf16 "
+                     f"{bf16.mean:.1f} [{seeds(bf16)}] (each seed the mean of "
+                     f"{len(fp32.cover_coords_each[0])} evaluations); difference {diff:+.1f}, band ±{band:.1f} cells "
+                     f"= max({COVER_BAND_CELLS}, {100 * COVER_BAND_FRACTION:.0f} % of fp32, 2 × SE {se:.1f})")
 
 
 def rsd_cover_coords(trainer: Any, cfg: Any, seed: int, evaluations: int) -> tuple[float, list[int]]:
@@ -419,7 +499,7 @@ def table(results: list[Result]) -> str:
     return "\n".join(lines)
 
 
-def targets(results: list[Result]) -> list[dict[str, Any]]:
+def targets(results: list[Result], bands: list[BandRuns] | None = None) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     for r in results:
         if r.method == "sb3":
@@ -460,6 +540,12 @@ def targets(results: list[Result]) -> list[dict[str, Any]]:
                              f"band ±{band:.1f} cells = "
                              f"max({COVER_BAND_CELLS}, {100 * COVER_BAND_FRACTION:.0f} % of fp32); "
                              f"after {len(r.epochs) + len(r.warmup_epochs)} epochs only)"))
+    for b in bands or []:
+        if b.precision != "fp32":
+            continue
+        other = next((x for x in bands or [] if x.precision == "bf16" and x.key() == b.key()), None)
+        if other is not None:
+            out.append(band_check(b, other))
     return out
 
 
@@ -487,6 +573,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-cover", action="store_true", help="skip RSD's CoverCoords evaluation")
     ap.add_argument("--cover-evals", type=int, default=3,
                     help="evaluation seeds averaged for RSD's CoverCoords band check (default 3)")
+    ap.add_argument("--cover-epochs", type=int, default=0,
+                    help="> 0: the band check trains separate, untimed RSD runs of this many epochs (--cover-seeds "
+                         "training seeds per precision) instead of evaluating the timed runs")
+    ap.add_argument("--cover-seeds", type=int, default=3,
+                    help="training seeds per precision for the --cover-epochs band runs (default 3)")
     ap.add_argument("--no-extend-rsd", action="store_true",
                     help="do not run RSD past --epochs to time a generator boundary")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -502,8 +593,10 @@ def main(argv: list[str] | None = None) -> None:
     methods = _csv(args.methods, METHODS, "methods")
     if args.quick:
         args.epochs, args.warmup = 1, 1
-    if args.epochs < 1 or args.warmup < 0 or args.threads < 1 or args.cover_evals < 1:
-        raise SystemExit("need --epochs >= 1, --warmup >= 0, --threads >= 1, --cover-evals >= 1")
+    if (args.epochs < 1 or args.warmup < 0 or args.threads < 1 or args.cover_evals < 1 or args.cover_epochs < 0
+            or args.cover_seeds < 1):
+        raise SystemExit("need --epochs >= 1, --warmup >= 0, --threads >= 1, --cover-evals >= 1, "
+                         "--cover-epochs >= 0, --cover-seeds >= 1")
     try:
         for item in args.set:
             parse_override(item)
@@ -539,6 +632,14 @@ def main(argv: list[str] | None = None) -> None:
                       f"{1e3 * res.summary['s_per_grad_step']:.2f} ms/grad step{cover} "
                       f"({time.perf_counter() - t0:.0f} s{note})", file=sys.stderr, flush=True)
 
+    bands: list[BandRuns] = []
+    if args.cover_epochs > 0 and not args.no_cover and "rsd" in methods and set(precisions) == {"fp32", "bf16"}:
+        bands = [run_band(env, size, precision, args)
+                 for env in envs for size in sizes if size != "paper" for precision in ("fp32", "bf16")]
+    elif args.cover_epochs > 0:
+        print("--cover-epochs: no band runs (they need rsd in --methods, both precisions and no --no-cover)",
+              file=sys.stderr, flush=True)
+
     steps = results[0].steps_per_epoch if results else 0
     print(f"\nPer epoch: {steps} env steps + {results[0].grad_steps_per_epoch if results else 0} gradient steps; "
           "seconds are medians over the timed epochs (RSD's generator amortised over its stage); "
@@ -546,7 +647,7 @@ def main(argv: list[str] | None = None) -> None:
           "ours-bf16 with SB3-fp32).\n")
     print(table(results))
     print()
-    checks = targets(results)
+    checks = targets(results, bands)
     for c in checks:
         verdict = "n/a" if c["met"] is None else ("met" if c["met"] else "NOT met")
         print(f"target [{c['where']}] {c['target']}: {c['text']} — {verdict}")
@@ -559,6 +660,7 @@ def main(argv: list[str] | None = None) -> None:
                      "argv": sys.argv[1:]},
             "results": [dict(r.__dict__, ratio=ratio(r, results), epoch_ratio=ratio(r, results, "epoch"))
                         for r in results],
+            "bands": [dict(b.__dict__, mean=b.mean) for b in bands],
             "targets": checks,
         }
         with open(args.json, "w") as f:
