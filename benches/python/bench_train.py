@@ -316,9 +316,10 @@ def band_check(fp32: BandRuns, bf16: BandRuns) -> dict[str, Any]:
     def seeds(b: BandRuns) -> str:
         return ", ".join(f"{v:.1f}" for v in b.cover_coords)
 
+    epochs = f"{fp32.epochs} epoch{'' if fp32.epochs == 1 else 's'}"
     return dict(target="RSD CoverCoords bf16 in the fp32 band", where=f"{fp32.env}, {fp32.size}",
                 met=abs(diff) <= band, value=bf16.mean, limit=band,
-                text=f"after {fp32.epochs} epoch{'' if fp32.epochs == 1 else 's'}, seeds {fp32.seeds}: fp32 {fp32.mean:.1f} [{seeds(fp32)}], bf16 "
+                text=f"after {epochs}, seeds {fp32.seeds}: fp32 {fp32.mean:.1f} [{seeds(fp32)}], bf16 "
                      f"{bf16.mean:.1f} [{seeds(bf16)}] (each seed the mean of "
                      f"{len(fp32.cover_coords_each[0])} evaluations); difference {diff:+.1f}, band ±{band:.1f} cells "
                      f"= max({COVER_BAND_CELLS}, {100 * COVER_BAND_FRACTION:.0f} % of fp32, 2 × SE {se:.1f})")
