@@ -485,9 +485,10 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 LEGACY_VALUES: dict[str, Any] = {"bf16_paired_phi": False}
 
 
-#: Switches that only act under precision bf16, and the value an fp32 run hashes them as (the value they had
-#: before their default changed), so an fp32 run's hash does not depend on them.
-BF16_ONLY_HASHED_AS: dict[str, Any] = {"bf16_representation": False}
+#: Switches that only act under precision bf16, and the value an fp32 run hashes them as, so an fp32 run's hash
+#: does not depend on them: the value an fp32 run had before the switch's default changed, or the switch's
+#: :data:`LEGACY_VALUES` entry, which then keeps it out of the hash as for a run written before it existed.
+BF16_ONLY_HASHED_AS: dict[str, Any] = {"bf16_representation": False, "bf16_paired_phi": False}
 
 
 def hashed_fields() -> tuple[str, ...]:
@@ -498,14 +499,10 @@ def hashed_fields() -> tuple[str, ...]:
 def config_hash(cfg: TrainConfig) -> str:
     """sha256 (hex) of the resolved values of :func:`hashed_fields` (auto and explicit values hash alike)."""
     resolved = resolve(cfg)
-    payload = {
-        name: getattr(resolved, name)
-        for name in hashed_fields()
-        if name not in LEGACY_VALUES or getattr(resolved, name) != LEGACY_VALUES[name]
-    }
+    values = {name: getattr(resolved, name) for name in hashed_fields()}
     if resolved.precision == "fp32":  # bf16-only switches change nothing in an fp32 run
-        payload.update(BF16_ONLY_HASHED_AS)
-        payload.pop("bf16_paired_phi", None)
+        values.update(BF16_ONLY_HASHED_AS)
+    payload = {k: v for k, v in values.items() if k not in LEGACY_VALUES or v != LEGACY_VALUES[k]}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
