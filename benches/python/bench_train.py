@@ -78,6 +78,8 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -188,62 +190,76 @@ def _sync(device: str) -> None:
 # ---------------------------------------------------------------- ours
 
 
-def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Namespace) -> Result:
+@contextmanager
+def our_trainer(method: str, env: str, size: str, precision: str, seed: int, n_epochs: int,
+                args: argparse.Namespace) -> Iterator[tuple[Any, Any]]:
+    """(trainer, config) for one of our runs in a temporary run folder; the collector is closed on exit.
+
+    The previous run's garbage is collected first, so two runs' buffers are not held at once."""
     from rsd.runlog import RunDir
     from rsd.trainer import Trainer
 
-    n_epochs = args.warmup + args.epochs
+    gc.collect()
     with tempfile.TemporaryDirectory(prefix="bench_train_") as out:
-        cfg = build_config(method, env, size, precision, args.threads, args.device, args.seed, n_epochs, out,
+        cfg = build_config(method, env, size, precision, args.threads, args.device, seed, n_epochs, out,
                            tuple(args.set))
         torch.set_num_threads(args.threads)
         trainer = Trainer(cfg, RunDir.create(cfg))
+        try:
+            yield trainer, cfg
+        finally:
+            trainer.collector.close()
+
+
+def check_losses(row: dict[str, float], where: str) -> None:
+    """Refuse an epoch whose metrics row has a non-finite loss."""
+    bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
+    if bad:
+        raise FloatingPointError(f"{where}: non-finite {bad[0]}")
+
+
+def run_ours(method: str, env: str, size: str, precision: str, args: argparse.Namespace) -> Result:
+    n_epochs = args.warmup + args.epochs
+    with our_trainer(method, env, size, precision, args.seed, n_epochs, args) as (trainer, cfg):
         res = Result(env, size, precision, method, torch.get_num_threads(),
                      cfg.trajectories_per_epoch * cfg.max_path_length, cfg.grad_steps_per_epoch,
                      f"{cfg.hidden_layers}x{cfg.hidden_dim}", cfg.batch_size)
         gen = trainer.generator
-        try:
-            e = 0
-            while True:
-                timed = e >= args.warmup
-                if e >= n_epochs:
-                    # RSD: keep going until a generator boundary has been timed (module docstring).
-                    extend = (gen is not None and timed and not args.no_extend_rsd
-                              and not any(r["boundary"] for r in res.epochs) and e < n_epochs + 64)
-                    if not extend:
-                        break
-                stage_length = gen.stage_length if gen is not None else 0
-                boundaries = gen.num_boundaries if gen is not None else 0
-                _sync(args.device)
-                t0 = time.perf_counter()
-                row = trainer.run_epoch()
-                trainer.epoch += 1
-                _sync(args.device)
-                dt = time.perf_counter() - t0
-                bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
-                if bad:
-                    raise FloatingPointError(f"{method} {env} {size} {precision}: non-finite {bad[0]} at epoch {e}")
-                if row["grad_steps"] != (e + 1) * cfg.grad_steps_per_epoch:
-                    raise RuntimeError(f"epoch {e} did {row['grad_steps']} gradient steps in total, expected "
-                                       f"{(e + 1) * cfg.grad_steps_per_epoch} (buffer not ready?)")
-                rec = {
-                    "index": float(e), "epoch": dt, "collect": row["time_collect"], "sample": row["time_sample"],
-                    "repr": row["time_representation"], "sac": row["time_sac"], "generator": row["time_generator"],
-                    "boundary": float(gen is not None and gen.num_boundaries > boundaries),
-                    "stage_length": float(stage_length),
-                }
-                rec["update"] = rec["sample"] + rec["repr"] + rec["sac"]
-                (res.epochs if timed else res.warmup_epochs).append(rec)
-                e += 1
-            if e > n_epochs:
-                res.notes.append(f"ran {e - n_epochs} extra epoch(s) to time a generator boundary")
-            if method == "rsd" and size != "paper" and not args.no_cover and args.cover_epochs == 0:
-                res.cover_coords, res.cover_coords_each = rsd_cover_coords(trainer, cfg, args.seed,
-                                                                           args.cover_evals)
-        finally:
-            trainer.collector.close()
-        del trainer
-        gc.collect()
+        e = 0
+        while True:
+            timed = e >= args.warmup
+            if e >= n_epochs:
+                # RSD: keep going until a generator boundary has been timed (module docstring).
+                extend = (gen is not None and timed and not args.no_extend_rsd
+                          and not any(r["boundary"] for r in res.epochs) and e < n_epochs + 64)
+                if not extend:
+                    break
+            stage_length = gen.stage_length if gen is not None else 0
+            boundaries = gen.num_boundaries if gen is not None else 0
+            _sync(args.device)
+            t0 = time.perf_counter()
+            row = trainer.run_epoch()
+            trainer.epoch += 1
+            _sync(args.device)
+            dt = time.perf_counter() - t0
+            check_losses(row, f"{method} {env} {size} {precision} at epoch {e}")
+            if row["grad_steps"] != (e + 1) * cfg.grad_steps_per_epoch:
+                raise RuntimeError(f"epoch {e} did {row['grad_steps']} gradient steps in total, expected "
+                                   f"{(e + 1) * cfg.grad_steps_per_epoch} (buffer not ready?)")
+            rec = {
+                "index": float(e), "epoch": dt, "collect": row["time_collect"], "sample": row["time_sample"],
+                "repr": row["time_representation"], "sac": row["time_sac"], "generator": row["time_generator"],
+                "boundary": float(gen is not None and gen.num_boundaries > boundaries),
+                "stage_length": float(stage_length),
+            }
+            rec["update"] = rec["sample"] + rec["repr"] + rec["sac"]
+            (res.epochs if timed else res.warmup_epochs).append(rec)
+            e += 1
+        if e > n_epochs:
+            res.notes.append(f"ran {e - n_epochs} extra epoch(s) to time a generator boundary")
+        if method == "rsd" and size != "paper" and not args.no_cover and args.cover_epochs == 0:
+            res.cover_coords, res.cover_coords_each = rsd_cover_coords(trainer, cfg, args.seed,
+                                                                       args.cover_evals)
     res.summarise()
     return res
 
@@ -269,33 +285,26 @@ class BandRuns:
     def key(self) -> tuple[str, str]:
         return self.env, self.size
 
+    @staticmethod
+    def of_timed_run(res: Result, seed: int) -> BandRuns:
+        """A timed run's own evaluation as one training seed (the check without ``--cover-epochs``)."""
+        if res.cover_coords is None or res.cover_coords_each is None:
+            raise ValueError(f"{res.method} {res.env} {res.precision} was not evaluated")
+        return BandRuns(res.env, res.size, res.precision, len(res.epochs) + len(res.warmup_epochs), [seed],
+                        [res.cover_coords], [res.cover_coords_each])
+
 
 def run_band(env: str, size: str, precision: str, args: argparse.Namespace) -> BandRuns:
     """``--cover-seeds`` RSD runs of ``--cover-epochs`` epochs (the timed runs' config, other seeds), each
     evaluated as :func:`rsd_cover_coords` does."""
-    from rsd.runlog import RunDir
-    from rsd.trainer import Trainer
-
     band = BandRuns(env, size, precision, args.cover_epochs, list(range(args.seed, args.seed + args.cover_seeds)))
     for seed in band.seeds:
         t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory(prefix="bench_train_band_") as out:
-            cfg = build_config("rsd", env, size, precision, args.threads, args.device, seed, args.cover_epochs, out,
-                               tuple(args.set))
-            torch.set_num_threads(args.threads)
-            trainer = Trainer(cfg, RunDir.create(cfg))
-            try:
-                for _ in range(args.cover_epochs):
-                    row = trainer.run_epoch()
-                    trainer.epoch += 1
-                    bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
-                    if bad:
-                        raise FloatingPointError(f"band run {env} {precision} seed {seed}: non-finite {bad[0]}")
-                mean, each = rsd_cover_coords(trainer, cfg, seed, args.cover_evals)
-            finally:
-                trainer.collector.close()
-            del trainer
-            gc.collect()
+        with our_trainer("rsd", env, size, precision, seed, args.cover_epochs, args) as (trainer, cfg):
+            for e in range(args.cover_epochs):
+                check_losses(trainer.run_epoch(), f"band run {env} {precision} seed {seed} at epoch {e}")
+                trainer.epoch += 1
+            mean, each = rsd_cover_coords(trainer, cfg, seed, args.cover_evals)
         band.cover_coords.append(mean)
         band.cover_coords_each.append(each)
         print(f"  band run {env} {size} {precision} rsd seed {seed}: {args.cover_epochs} epochs, CoverCoords "
@@ -500,7 +509,8 @@ def table(results: list[Result]) -> str:
     return "\n".join(lines)
 
 
-def targets(results: list[Result], bands: list[BandRuns] | None = None) -> list[dict[str, Any]]:
+def targets(results: list[Result], bands: list[BandRuns] | None = None, seed: int = 0) -> list[dict[str, Any]]:
+    """One dict per target line; ``seed`` is the timed runs' (for their smoke band check)."""
     out: list[dict[str, Any]] = []
     for r in results:
         if r.method == "sb3":
@@ -530,17 +540,10 @@ def targets(results: list[Result], bands: list[BandRuns] | None = None) -> list[
             continue
         other = next((x for x in results if x.method == "rsd" and x.precision == "bf16" and x.key() == r.key()
                       and x.cover_coords is not None), None)
-        if other is None or other.cover_coords is None:
+        if other is None:
             continue
-        band = max(COVER_BAND_CELLS, COVER_BAND_FRACTION * r.cover_coords)
-        diff = abs(other.cover_coords - r.cover_coords)
-        out.append(dict(target="RSD CoverCoords bf16 in the fp32 band", where=f"{r.env}, {r.size}", met=diff <= band,
-                        value=float(other.cover_coords), limit=band,
-                        text=f"fp32 {r.cover_coords:.1f} {r.cover_coords_each}, bf16 {other.cover_coords:.1f} "
-                             f"{other.cover_coords_each} (means of {len(r.cover_coords_each or [])} evaluations; "
-                             f"band ±{band:.1f} cells = "
-                             f"max({COVER_BAND_CELLS}, {100 * COVER_BAND_FRACTION:.0f} % of fp32); "
-                             f"after {len(r.epochs) + len(r.warmup_epochs)} epochs only)"))
+        # each timed run as a single training seed: the check without --cover-epochs (a smoke test)
+        out.append(band_check(BandRuns.of_timed_run(r, seed), BandRuns.of_timed_run(other, seed)))
     for b in bands or []:
         if b.precision != "fp32":
             continue
@@ -648,7 +651,7 @@ def main(argv: list[str] | None = None) -> None:
           "ours-bf16 with SB3-fp32).\n")
     print(table(results))
     print()
-    checks = targets(results, bands)
+    checks = targets(results, bands, args.seed)
     for c in checks:
         verdict = "n/a" if c["met"] is None else ("met" if c["met"] else "NOT met")
         print(f"target [{c['where']}] {c['target']}: {c['text']} — {verdict}")
