@@ -1,19 +1,14 @@
 """benches/python/bench_bf16_gemm.py at a tiny width: every layer × product gets a row of finite times."""
 
 import math
-import subprocess
-import sys
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benches" / "python" / "bench_bf16_gemm.py"
+from _bench_scripts import run_bench, table_rows
 
 
 def test_tiny_run_prints_every_layer_and_product():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--widths", "16", "--ks", "2,4", "--repeats", "1"],
-                          capture_output=True, text=True, timeout=300)
+    proc = run_bench("bench_bf16_gemm.py", "--widths", "16", "--ks", "2,4", "--repeats", "1")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    rows = [[c.strip() for c in line.strip("|").split("|")] for line in proc.stdout.splitlines()
-            if line.startswith("| 16 ")]
+    rows = table_rows(proc.stdout, "16")
     layers = {r[1] for r in rows}
     assert layers == {"hidden 16→16", "first 2→16", "first 4→16", "head 16→2", "head 16→4"}
     assert len(rows) == 3 * len(layers) and {r[2] for r in rows} == {"forward", "dW", "dx"}
@@ -24,5 +19,5 @@ def test_tiny_run_prints_every_layer_and_product():
 
 
 def test_bad_arguments_are_refused():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--ks", "4,x"], capture_output=True, text=True, timeout=120)
+    proc = run_bench("bench_bf16_gemm.py", "--ks", "4,x", timeout=120)
     assert proc.returncode != 0 and "comma-separated" in proc.stderr

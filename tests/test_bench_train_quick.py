@@ -3,13 +3,12 @@
 import importlib.util
 import json
 import math
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from _bench_scripts import BENCHES, run_bench
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benches" / "python" / "bench_train.py"
+SCRIPT = BENCHES / "bench_train.py"
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("stable_baselines3") is None,
@@ -23,11 +22,8 @@ def _number(cell: str) -> float:
 
 def test_quick_run_prints_a_finite_row_per_method(tmp_path):
     out_json = tmp_path / "bench.json"
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--envs", "pointmaze-large", "--threads", "1",
-         "--json", str(out_json)],
-        capture_output=True, text=True, timeout=600,
-    )
+    proc = run_bench("bench_train.py", "--quick", "--envs", "pointmaze-large", "--threads", "1",
+                     "--json", str(out_json), timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
     lines = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
@@ -63,8 +59,7 @@ def test_quick_run_prints_a_finite_row_per_method(tmp_path):
 
 
 def test_a_bad_set_override_is_refused_before_any_run():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--set", "no_such_field=1"],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_bench("bench_train.py", "--quick", "--set", "no_such_field=1", timeout=120)
     assert proc.returncode != 0
     assert "--set" in proc.stderr and "no_such_field" in proc.stderr
     assert "| " not in proc.stdout
@@ -102,11 +97,9 @@ def test_band_check_widens_with_the_scatter_between_training_seeds():
 
 def test_cover_epochs_trains_separate_band_runs_per_seed(tmp_path):
     out_json = tmp_path / "bench.json"
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--envs", "pointmaze-large", "--methods", "rsd", "--threads", "1",
-         "--cover-epochs", "1", "--cover-seeds", "2", "--cover-evals", "1", "--json", str(out_json)],
-        capture_output=True, text=True, timeout=600,
-    )
+    proc = run_bench("bench_train.py", "--quick", "--envs", "pointmaze-large", "--methods", "rsd", "--threads", "1",
+                     "--cover-epochs", "1", "--cover-seeds", "2", "--cover-evals", "1", "--json", str(out_json),
+                     timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     data = json.loads(out_json.read_text())
     bands = {b["precision"]: b for b in data["bands"]}
