@@ -115,7 +115,7 @@ class SeenBuffer:
         """Index of the point of highest density under each diagonal Gaussian N(mean, diag(std²)).
 
         `means`, `stds`: [M, dim], same shape, stds finite and > 0. Returns int64 [M]. With
-        `chunks = k` (the authors' chunked maximum, SPEC §7.3): the first (N // k) * k points in
+        `chunks = k` (the authors' chunked maximum, docs/reference.md §7.3): the first (N // k) * k points in
         insertion order are split into k contiguous chunks of N // k points and each chunk gets its
         own argmax (a global buffer index); returns int64 [M, k]. ValueError for an empty buffer,
         k < 1 or k > N, stds <= 0 or non-finite, and shape mismatches.

@@ -16,7 +16,7 @@ FIELDS = ("obs", "next_obs", "actions", "skills", "s0", "dones")
 class Batch:
     """Transitions ``(s, s′, a, z, s_0, done)``: ``obs``/``next_obs``/``s0`` ``[n, obs_dim]``, ``actions``
     ``[n, action_dim]``, ``skills`` ``[n, skill_dim]``, ``dones`` ``[n]`` (1.0 on the last step of every path:
-    the time limit is treated as terminal, SPEC §3), all float32 on one device."""
+    the time limit is treated as terminal, docs/reference.md §3), all float32 on one device."""
 
     obs: Tensor
     next_obs: Tensor

@@ -3,11 +3,11 @@
     collector = Collector.make("antmaze-large", num_envs=16, seed=0)      # 300 steps per path
     paths = collector.collect(policy, skills)                             # skills: [16, d]
     buffer.add_paths(paths.obs, paths.next_obs, paths.actions, paths.skills, paths.dones)   # or add_path per b
-    coverage.add(paths.xy[:, 1:].reshape(-1, 2))                          # SPEC §8.1 leaves out the start
+    coverage.add(paths.xy[:, 1:].reshape(-1, 2))                          # docs/reference.md §8.1 leaves out the start
 
 Every collect resets all envs (each from its own seeded stream), gives path ``b`` the fixed skill
 ``skills[b]`` and runs exactly ``max_episode_steps`` steps; the last step of every path has ``done = 1``
-(the time limit is treated as terminal, SPEC §3).
+(the time limit is treated as terminal, docs/reference.md §3).
 
 Backends (all give identical trajectories; ``tests/test_env_fastpath.py`` checks it):
 

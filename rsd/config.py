@@ -2,7 +2,8 @@
 
 Every field carries its documentation in ``dataclasses.field(metadata={"doc": ...})`` (collected in
 :data:`FIELD_DOCS`), so ``rsd train --help`` and ``rsd config show`` print the same text as this file.
-SPEC references (``§n``) point at ``SPEC.md``, the description of what the authors' code does.
+Section references (``docs/reference.md §n``) point at ``docs/reference.md``, the description of what the
+authors' code does and where it differs from the paper.
 
 Typical use::
 
@@ -13,8 +14,8 @@ Typical use::
 
 A bare ``TrainConfig()`` carries the authors' sizes (hidden 1024, batch 1024, buffer 3e6) even though its
 ``preset`` label says ``cpu``; always build configurations with :func:`make_config`, which applies the preset.
-The three run-length fields without a value in the design (``total_env_steps``, ``checkpoint_every``,
-``eval_every``) default to the ``cpu`` preset's values, matching the default label.
+The three run-length fields (``total_env_steps``, ``checkpoint_every``, ``eval_every``) default to the
+``cpu`` preset's values, matching the default label.
 """
 
 from __future__ import annotations
@@ -45,9 +46,9 @@ RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(
 )
 
 #: One epoch of the cpu preset on pointmaze at 2×256 / batch 256 costs about 2.5 s on the 2-core
-#: machine (CPU-PERF.md: 2.6 s at G=150), so 240 epochs × 4 800 steps ≈ 10 minutes.
+#: machine (measured 2.6 s at G=150, docs/config.md), so 240 epochs × 4 800 steps ≈ 10 minutes.
 CPU_TOTAL_ENV_STEPS = 240 * 16 * 300
-#: SPEC §3: 20 000 epochs × 16 paths × 300 steps.
+#: docs/reference.md §3: 20 000 epochs × 16 paths × 300 steps.
 AUTHORS_TOTAL_ENV_STEPS = 20_000 * 16 * 300
 
 
@@ -64,9 +65,9 @@ class TrainConfig:
     """Every setting of a training run (names are the contract read by the trainer, methods and generator)."""
 
     # --- run ---
-    env: str = _f("pointmaze-large", "environment name (rsd.envs.ENV_NAMES; SPEC §1, §12)", "run")
-    method: str = _f("rsd", "algorithm: rsd | metra | lsd | diayn | dads (SPEC §3-§7, §9)", "run")
-    preset: str = _f("cpu", "preset the other defaults came from: authors | paper | cpu (SPEC §10, §14)", "run")
+    env: str = _f("pointmaze-large", "environment name (rsd.envs.ENV_NAMES; docs/reference.md §1, §12)", "run")
+    method: str = _f("rsd", "algorithm: rsd | metra | lsd | diayn | dads (docs/reference.md §3-§7, §9)", "run")
+    preset: str = _f("cpu", "preset the other defaults came from: authors | paper | cpu (docs/reference.md §10, §14)", "run")
     seed: int = _f(0, "random seed for torch, numpy, the envs and the replay buffer", "run")
     device: str = _f("cpu", "torch device: cpu | cuda | cuda:N", "run")
     precision: str = _f(
@@ -91,78 +92,78 @@ class TrainConfig:
     )
     out: str = _f("runs", "folder under which the run folder {env}__{method}__{seed}__{time} is created", "run")
     total_env_steps: int = _f(
-        CPU_TOTAL_ENV_STEPS, "length of the run in environment steps (--steps; SPEC §3: authors 9.6e7)", "run"
+        CPU_TOTAL_ENV_STEPS, "length of the run in environment steps (--steps; docs/reference.md §3: authors 9.6e7)", "run"
     )
     tensorboard: bool = _f(False, "also write TensorBoard event files (needs the tensorboard package)", "run")
     checkpoint_every: int = _f(20, "epochs between checkpoints (the last 3 are kept)", "run")
-    eval_every: int = _f(50, "epochs between evaluations (CoverCoords etc., SPEC §8.1: 500); 0 = off", "run")
+    eval_every: int = _f(50, "epochs between evaluations (CoverCoords etc., docs/reference.md §8.1: 500); 0 = off", "run")
     eval_protocols: str = _f(
         "authors", "CoverCoords protocols of the periodic evaluation, comma-separated: authors (100 U[-1,1]^d "
-        "skills, stochastic) | metra (48 prior skills, deterministic) (SPEC §8.1, §15.13)", "run"
+        "skills, stochastic) | metra (48 prior skills, deterministic) (docs/reference.md §8.1, §15.13)", "run"
     )
-    eval_zero_shot: bool = _f(False, "the periodic evaluation also runs zero-shot goal reaching (mazes; SPEC §8.2)", "run")
+    eval_zero_shot: bool = _f(False, "the periodic evaluation also runs zero-shot goal reaching (mazes; docs/reference.md §8.2)", "run")
     eval_success_rule: str = _f(
-        "early-stop", "zero-shot success rule: early-stop (authors' iod code) | final-distance (SPEC §15.10)", "run"
+        "early-stop", "zero-shot success rule: early-stop (authors' iod code) | final-distance (docs/reference.md §15.10)", "run"
     )
     eval_pictures: bool = _f(False, "the periodic evaluation also draws its pictures into pictures/", "run")
     torch_threads: int = _f(0, "torch.set_num_threads value; 0 = torch's default", "run")
 
     # --- rollouts ---
-    max_path_length: int = _f(300, "T: steps per trajectory, every path exactly T long (SPEC §3)", "rollouts")
-    trajectories_per_epoch: int = _f(16, "B: trajectories collected per epoch, one skill each (SPEC §3)", "rollouts")
+    max_path_length: int = _f(300, "T: steps per trajectory, every path exactly T long (docs/reference.md §3)", "rollouts")
+    trajectories_per_epoch: int = _f(16, "B: trajectories collected per epoch, one skill each (docs/reference.md §3)", "rollouts")
 
     # --- updates ---
-    grad_steps_per_epoch: int = _f(150, "gradient iterations per epoch (SPEC §3, trans_optimization_epochs)", "updates")
-    batch_size: int = _f(1024, "minibatch transitions, uniform with replacement (SPEC §3)", "updates")
-    buffer_size: int = _f(3_000_000, "replay capacity in transitions, FIFO (SPEC §3, §15.1: r2/paper 3e6)", "updates")
-    min_buffer_size: int = _f(10_000, "transitions stored before updates and the generator start (SPEC §3)", "updates")
-    hidden_dim: int = _f(1024, "width of every hidden layer of π, Q, φ (SPEC §2)", "updates")
-    hidden_layers: int = _f(2, "hidden layers of every MLP (SPEC §2)", "updates")
-    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 otherwise; SPEC §10, §15.2)", "updates")
-    lr_policy: float = _f(1e-4, "Adam lr of the policy π (SPEC §2)", "updates")
-    lr_q: float = _f(1e-4, "Adam lr of the twin Q (SPEC §2)", "updates")
-    lr_alpha: float = _f(1e-4, "Adam lr of log α (SPEC §2, §6.2)", "updates")
-    lr_phi: float = _f(1e-3, "Adam lr of the encoder φ (SPEC §2, §15.1: r2/paper 1e-3)", "updates")
-    lr_dual: float = _f(1e-4, "Adam lr of log λ (SPEC §5.1)", "updates")
-    gamma: float = _f(0.99, "discount γ (SPEC §6.2)", "updates")
-    tau: float = _f(0.005, "Polyak rate of the target Qs (SPEC §6.2)", "updates")
-    alpha_init: float = _f(0.01, "initial SAC temperature α₀ (SPEC §2, §6.2)", "updates")
-    target_entropy_coef: float = _f(1.0, "target entropy H̄ = −A/2 · coef (SPEC §6.2)", "updates")
+    grad_steps_per_epoch: int = _f(150, "gradient iterations per epoch (docs/reference.md §3, trans_optimization_epochs)", "updates")
+    batch_size: int = _f(1024, "minibatch transitions, uniform with replacement (docs/reference.md §3)", "updates")
+    buffer_size: int = _f(3_000_000, "replay capacity in transitions, FIFO (docs/reference.md §3, §15.1: r2/paper 3e6)", "updates")
+    min_buffer_size: int = _f(10_000, "transitions stored before updates and the generator start (docs/reference.md §3)", "updates")
+    hidden_dim: int = _f(1024, "width of every hidden layer of π, Q, φ (docs/reference.md §2)", "updates")
+    hidden_layers: int = _f(2, "hidden layers of every MLP (docs/reference.md §2)", "updates")
+    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 otherwise; docs/reference.md §10, §15.2)", "updates")
+    lr_policy: float = _f(1e-4, "Adam lr of the policy π (docs/reference.md §2)", "updates")
+    lr_q: float = _f(1e-4, "Adam lr of the twin Q (docs/reference.md §2)", "updates")
+    lr_alpha: float = _f(1e-4, "Adam lr of log α (docs/reference.md §2, §6.2)", "updates")
+    lr_phi: float = _f(1e-3, "Adam lr of the encoder φ (docs/reference.md §2, §15.1: r2/paper 1e-3)", "updates")
+    lr_dual: float = _f(1e-4, "Adam lr of log λ (docs/reference.md §5.1)", "updates")
+    gamma: float = _f(0.99, "discount γ (docs/reference.md §6.2)", "updates")
+    tau: float = _f(0.005, "Polyak rate of the target Qs (docs/reference.md §6.2)", "updates")
+    alpha_init: float = _f(0.01, "initial SAC temperature α₀ (docs/reference.md §2, §6.2)", "updates")
+    target_entropy_coef: float = _f(1.0, "target entropy H̄ = −A/2 · coef (docs/reference.md §6.2)", "updates")
     grad_clip_norm: float = _f(
-        -1.0, "global grad-norm clip of every update; −1 = auto (3 for rsd, 0 = off for baselines; SPEC §2)", "updates"
+        -1.0, "global grad-norm clip of every update; −1 = auto (3 for rsd, 0 = off for baselines; docs/reference.md §2)", "updates"
     )
     dual_lambda_init: float = _f(
-        0.0, "initial dual λ₀; 0 = auto (20 for rsd, 30 for metra, 20 otherwise/unused; SPEC §2, §9.1)", "updates"
+        0.0, "initial dual λ₀; 0 = auto (20 for rsd, 30 for metra, 20 otherwise/unused; docs/reference.md §2, §9.1)", "updates"
     )
-    dual_slack: float = _f(1e-3, "ε of the dual constraint (applied as ε/T for rsd; SPEC §5, §9.1)", "updates")
+    dual_slack: float = _f(1e-3, "ε of the dual constraint (applied as ε/T for rsd; docs/reference.md §5, §9.1)", "updates")
 
     # --- rsd representation / reward ---
-    repr_max_step: int = _f(300, "k: reward clip ±k/T before the ×T scaling (SPEC §6.1)", "rsd")
-    centring_weight: float = _f(1.0, "weight of the start-state centring term −‖ψ(s₀)‖ (SPEC §5, §15.14)", "rsd")
+    repr_max_step: int = _f(300, "k: reward clip ±k/T before the ×T scaling (docs/reference.md §6.1)", "rsd")
+    centring_weight: float = _f(1.0, "weight of the start-state centring term −‖ψ(s₀)‖ (docs/reference.md §5, §15.14)", "rsd")
 
     # --- rsd skill generator ---
-    gen_lr: float = _f(3e-2, "Adam lr of the skill generator, re-created every stage (SPEC §7.1, §7.3)", "generator")
-    gen_steps: int = _f(100, "generator gradient steps per stage (SPEC §7.3)", "generator")
-    gen_init_std: float = _f(0.3, "generator std at every reset σ₀ (SPEC §7.1)", "generator")
-    gen_std_min: float = _f(0.1, "lower clamp of the generator std (SPEC §7.1)", "generator")
-    gen_std_max: float = _f(0.5, "upper clamp of the generator std (SPEC §7.1)", "generator")
-    gen_grad_clip: float = _f(3.0, "grad-norm clip of the generator step; 0 = off (SPEC §7.3)", "generator")
-    gen_value_samples: int = _f(3, "action samples in V(z) of the regret estimate (SPEC §7.6)", "generator")
-    gen_kl_weight: float = _f(10.0, "w2 = α₁: weight of the KL/diversity term (SPEC §7.3, §10: paper 5)", "generator")
-    gen_conf_weight: float = _f(3.0, "w3 = α₂: weight of the seen-state confidence (SPEC §7.3, §10: paper 1)", "generator")
-    population_size: int = _f(20, "l: maximum size of the population P_z (SPEC §7.2, §10: paper 15)", "generator")
-    stage_repeat: int = _f(3, "stage length = stage_repeat · |P_z| epochs (SPEC §7.3)", "generator")
-    dedup_threshold: float = _f(0.1, "a new generator whose mean is this close to a member is dropped (SPEC §7.3)", "generator")
-    min_weight_factor: float = _f(0.1, "mixture weight floor = factor / population_size (SPEC §7.4)", "generator")
-    kl_mode: str = _f("authors", "authors (single-sample surrogate) | mc (Monte-Carlo KL) (SPEC §15.5)", "generator")
-    confidence_mode: str = _f("chunked", "chunked (authors' 16-chunk max) | global (paper's max) (SPEC §15.6)", "generator")
-    stage_rule: str = _f("authors", "authors (3·|P_z| epochs) | fixed (fixed_stage_epochs) (SPEC §15.3)", "generator")
-    fixed_stage_epochs: int = _f(50, "stage length in epochs when stage_rule=fixed (SPEC §15.3)", "generator")
-    explore_type: str = _f("generator", "skills after buffer-ready: generator | uniform U[-1,1]^d (SPEC §7.4)", "generator")
+    gen_lr: float = _f(3e-2, "Adam lr of the skill generator, re-created every stage (docs/reference.md §7.1, §7.3)", "generator")
+    gen_steps: int = _f(100, "generator gradient steps per stage (docs/reference.md §7.3)", "generator")
+    gen_init_std: float = _f(0.3, "generator std at every reset σ₀ (docs/reference.md §7.1)", "generator")
+    gen_std_min: float = _f(0.1, "lower clamp of the generator std (docs/reference.md §7.1)", "generator")
+    gen_std_max: float = _f(0.5, "upper clamp of the generator std (docs/reference.md §7.1)", "generator")
+    gen_grad_clip: float = _f(3.0, "grad-norm clip of the generator step; 0 = off (docs/reference.md §7.3)", "generator")
+    gen_value_samples: int = _f(3, "action samples in V(z) of the regret estimate (docs/reference.md §7.6)", "generator")
+    gen_kl_weight: float = _f(10.0, "w2 = α₁: weight of the KL/diversity term (docs/reference.md §7.3, §10: paper 5)", "generator")
+    gen_conf_weight: float = _f(3.0, "w3 = α₂: weight of the seen-state confidence (docs/reference.md §7.3, §10: paper 1)", "generator")
+    population_size: int = _f(20, "l: maximum size of the population P_z (docs/reference.md §7.2, §10: paper 15)", "generator")
+    stage_repeat: int = _f(3, "stage length = stage_repeat · |P_z| epochs (docs/reference.md §7.3)", "generator")
+    dedup_threshold: float = _f(0.1, "a new generator whose mean is this close to a member is dropped (docs/reference.md §7.3)", "generator")
+    min_weight_factor: float = _f(0.1, "mixture weight floor = factor / population_size (docs/reference.md §7.4)", "generator")
+    kl_mode: str = _f("authors", "authors (single-sample surrogate) | mc (Monte-Carlo KL) (docs/reference.md §15.5)", "generator")
+    confidence_mode: str = _f("chunked", "chunked (authors' 16-chunk max) | global (paper's max) (docs/reference.md §15.6)", "generator")
+    stage_rule: str = _f("authors", "authors (3·|P_z| epochs) | fixed (fixed_stage_epochs) (docs/reference.md §15.3)", "generator")
+    fixed_stage_epochs: int = _f(50, "stage length in epochs when stage_rule=fixed (docs/reference.md §15.3)", "generator")
+    explore_type: str = _f("generator", "skills after buffer-ready: generator | uniform U[-1,1]^d (docs/reference.md §7.4)", "generator")
 
     # --- baselines ---
-    dads_alt_skills: int = _f(100, "L: alternative skills in the DADS reward (SPEC §9.2)", "baselines")
-    lsd_spectral_norm: bool = _f(True, "spectral norm on every linear layer of LSD's φ (SPEC §9.2)", "baselines")
+    dads_alt_skills: int = _f(100, "L: alternative skills in the DADS reward (docs/reference.md §9.2)", "baselines")
+    lsd_spectral_norm: bool = _f(True, "spectral norm on every linear layer of LSD's φ (docs/reference.md §9.2)", "baselines")
 
 
 FIELDS: tuple[dataclasses.Field[Any], ...] = dataclasses.fields(TrainConfig)
@@ -194,13 +195,13 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
 
-#: Per preset, the values that differ from the TrainConfig defaults (which are the authors' values, SPEC §14).
+#: Per preset, the values that differ from the TrainConfig defaults (which are the authors' values, docs/reference.md §14).
 PRESET_VALUES: dict[str, dict[str, Any]] = {
     "authors": dict(_AUTHORS_RUN),
-    # Paper table (SPEC §10) where it differs from the script: α₁ 5, α₂ 1, l 15. The paper's d = 2 for the
+    # Paper table (docs/reference.md §10) where it differs from the script: α₁ 5, α₂ 1, l 15. The paper's d = 2 for the
     # point maze is what skill_dim=auto already gives.
     "paper": {**_AUTHORS_RUN, "gen_kl_weight": 5.0, "gen_conf_weight": 1.0, "population_size": 15},
-    # Sized for the 2-core CPU (docs/config.md, CPU-PERF.md): 2×256 and batch 256 cut an epoch from 47 s to
+    # Sized for the 2-core CPU (docs/config.md): 2×256 and batch 256 cut an epoch from 47 s to
     # 2.6 s on pointmaze; a 1e6 buffer holds the whole ~1.15M-step run at a third of the memory.
     "cpu": {
         "hidden_dim": 256,

@@ -1,8 +1,8 @@
-"""CoverCoords (SPEC §8.1) under the two protocols the papers use, and the rollouts behind it.
+"""CoverCoords (docs/reference.md §8.1) under the two protocols the papers use, and the rollouts behind it.
 
     authors  100 skills z ~ U[-1, 1]^d i.i.d., stochastic actions (the RSD repo, for every method)
     metra    48 skills from the method's own prior, deterministic actions (METRA's repo: unit vectors for
-             METRA/LSD — and RSD, whose pre-generator prior is the same —, N(0, I) for DIAYN/DADS, SPEC §15.13)
+             METRA/LSD — and RSD, whose pre-generator prior is the same —, N(0, I) for DIAYN/DADS, docs/reference.md §15.13)
 
 In both, each trajectory starts from a fresh reset and runs T steps; the metric is the number of distinct
 unit floor-cells of the D4RL xy over all trajectories, the initial state left out. Zero-shot goal reaching

@@ -1,11 +1,11 @@
-"""RSD's regret-aware skill generator and its population P_z (SPEC §7).
+"""RSD's regret-aware skill generator and its population P_z (docs/reference.md §7).
 
 The authors' skill generator ("SZN") is an MLP fed a constant zero input, so only its two output
-biases ever learn (SPEC §7.1): it is exactly a pre-tanh mean ``mu`` (init 0) and a log-std ``rho``
+biases ever learn (docs/reference.md §7.1): it is exactly a pre-tanh mean ``mu`` (init 0) and a log-std ``rho``
 (init ``log gen_init_std``) with ``sigma = exp(clamp(rho, log gen_std_min, log gen_std_max))`` and
 the distribution ``q = TanhNormal``: ``z = tanh(mu + sigma * eps)``. This module holds those two
-vectors, trains them for ``gen_steps`` Adam steps at every stage boundary (SPEC §7.3) and draws
-each epoch's skills from the population mixture with greedy weights (SPEC §7.4).
+vectors, trains them for ``gen_steps`` Adam steps at every stage boundary (docs/reference.md §7.3) and draws
+each epoch's skills from the population mixture with greedy weights (docs/reference.md §7.4).
 
 Decisions where the authors' code is silent or would crash (each one is also noted where it is
 implemented):
@@ -47,9 +47,9 @@ from rsd._core import Population, SeenBuffer
 RegretFn = Callable[[Tensor], "Tensor | tuple[Tensor, Tensor]"]
 
 TANH_EPS = 1e-6  # garage TanhNormal.log_prob's epsilon (atanh and the Jacobian term)
-REGRET_STD_EPS = 1e-6  # R_hat = (R - mean) / (std + 1e-6), SPEC §7.3 step 4
-MC_KL_CLAMP = 1.0 - 1e-6  # window samples are clamped into the open cube q lives on (SPEC §15.5)
-SKILL_CLAMP = (-1.0, 1.0)  # skills are ψ-space targets in the cube (SPEC §7.4 step 3)
+REGRET_STD_EPS = 1e-6  # R_hat = (R - mean) / (std + 1e-6), docs/reference.md §7.3 step 4
+MC_KL_CLAMP = 1.0 - 1e-6  # window samples are clamped into the open cube q lives on (docs/reference.md §15.5)
+SKILL_CLAMP = (-1.0, 1.0)  # skills are ψ-space targets in the cube (docs/reference.md §7.4 step 3)
 ENTROPY_SAMPLES = 1000
 ENTROPY_SEED = 0
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -104,7 +104,7 @@ def tanh_inverse_and_log_jacobian(x: Tensor, eps: float = TANH_EPS) -> tuple[Ten
 
 
 def tanh_normal_log_prob(x: Tensor, mu: Tensor, sigma: Tensor, eps: float = TANH_EPS) -> Tensor:
-    """log TanhNormal(mu, sigma) at data ``x`` via atanh, SPEC §2 policy row (garage formula)."""
+    """log TanhNormal(mu, sigma) at data ``x`` via atanh, docs/reference.md §2 policy row (garage formula)."""
     u, log_jacobian = tanh_inverse_and_log_jacobian(x, eps)
     return normal_log_prob(u, mu, sigma) - log_jacobian
 
@@ -113,23 +113,23 @@ def mixture_log_prob(z: Tensor, means: Tensor, stds: Tensor) -> Tensor:
     """log p_win(z) of the uniform mixture of Normal(means[j], stds[j]) components, ``[N]``.
 
     ``z [N, d]``, ``means/stds [K, d]``; differentiable in ``z`` (the authors' MixtureSameFamily
-    with uniform Categorical probs, SPEC §7.2).
+    with uniform Categorical probs, docs/reference.md §7.2).
     """
     component = normal_log_prob(z[:, None, :], means[None, :, :], stds[None, :, :])
     return torch.logsumexp(component, dim=1) - math.log(means.shape[0])
 
 
 def kl_surrogate(z: Tensor, log_q: Tensor, means: Tensor, stds: Tensor) -> Tensor:
-    """The authors' per-sample "KL" term ``p_win(z) (log p_win(z) - log q(z))``, ``[N]`` (SPEC §7.3).
+    """The authors' per-sample "KL" term ``p_win(z) (log p_win(z) - log q(z))``, ``[N]`` (docs/reference.md §7.3).
 
-    Not a KL estimator (SPEC §15.5) but what the code optimises; ``log_q`` is q at ``z.detach()``.
+    Not a KL estimator (docs/reference.md §15.5) but what the code optimises; ``log_q`` is q at ``z.detach()``.
     """
     log_p = mixture_log_prob(z, means, stds)
     return torch.exp(log_p) * (log_p - log_q)
 
 
 def confidence_terms(log_q_points: Tensor, chunks: int, mode: str) -> Tensor:
-    """``conf_i = min(0, max_{x ∈ chunk i} log q(x))`` for the stored final states (SPEC §7.3).
+    """``conf_i = min(0, max_{x ∈ chunk i} log q(x))`` for the stored final states (docs/reference.md §7.3).
 
     ``mode="chunked"``: the authors' reshape/re-view — the first ``(N // chunks) * chunks`` points
     in insertion order split into ``chunks`` contiguous chunks, one value per chunk. If
@@ -291,7 +291,7 @@ class SkillGenerator:
     Once per epoch, before rollouts, the trainer calls :meth:`select_skills`; after rollouts it
     passes the ψ of each path's last observation to :meth:`record_final_states`. When the returned
     info has ``stage_boundary == 1.0`` the trainer snapshots its agent (π, Q1, Q2, log α) as the
-    "previous-stage" agent for the regret V_current − V_last (SPEC §7.3 step 6).
+    "previous-stage" agent for the regret V_current − V_last (docs/reference.md §7.3 step 6).
     """
 
     def __init__(self, cfg: Any, skill_dim: int, seed: int, device: torch.device | str) -> None:
@@ -367,7 +367,7 @@ class SkillGenerator:
     # ---- the epoch hooks ------------------------------------------------------------------
 
     def select_skills(self, buffer_ready: bool, regret: RegretFn | None) -> tuple[np.ndarray, dict[str, float]]:
-        """This epoch's B skills, float32 ``[B, d]``, and the info dict (SPEC §7.7).
+        """This epoch's B skills, float32 ``[B, d]``, and the info dict (docs/reference.md §7.7).
 
         ``regret(z [B, d]) -> R [B]`` (or ``(R, V)``, then ``gen_value`` = mean V) is only called at
         stage boundaries; it must not need gradients.
@@ -388,7 +388,7 @@ class SkillGenerator:
             info["population_entropy"] = self._uniform_population_entropy()
             skills = self._sample_population()
             self._stage_epoch += 1
-            if not self._stage_states:  # a boundary just cleared it (SPEC §7.4 step 4)
+            if not self._stage_states:  # a boundary just cleared it (docs/reference.md §7.4 step 4)
                 self._last_trial.clear()
         info["population_size"] = float(len(self._population))
         if math.isnan(info["population_entropy"]):
@@ -396,7 +396,7 @@ class SkillGenerator:
         return skills, info
 
     def record_final_states(self, psi_final: np.ndarray) -> None:
-        """ψ of each path's last observation, ``[B, d]``, after this epoch's rollouts (SPEC §7.5).
+        """ψ of each path's last observation, ``[B, d]``, after this epoch's rollouts (docs/reference.md §7.5).
 
         last_trial ← last_trial ∪ new_trial; new_trial ← psi_final; psi_final is appended to the
         stage's final-state buffer. With ``explore_type="uniform"`` nothing reads these, so
@@ -414,14 +414,14 @@ class SkillGenerator:
     # ---- generator ------------------------------------------------------------------------
 
     def _sigma(self) -> Tensor:
-        # torch.clamp has zero gradient outside the range, like garage's std clamp (SPEC §7.1).
+        # torch.clamp has zero gradient outside the range, like garage's std clamp (docs/reference.md §7.1).
         return torch.exp(torch.clamp(self._rho, self._log_std_min, self._log_std_max))
 
     def _new_optimizer(self) -> torch.optim.Adam:
         return torch.optim.Adam([self._mu, self._rho], lr=self.settings.gen_lr)
 
     def _reset_generator(self) -> None:
-        """Back to the untrained generator (μ=0, σ=gen_init_std) with a fresh Adam (SPEC §7.1)."""
+        """Back to the untrained generator (μ=0, σ=gen_init_std) with a fresh Adam (docs/reference.md §7.1)."""
         with torch.no_grad():
             self._mu.zero_()
             self._rho.fill_(math.log(self.settings.gen_init_std))
@@ -507,7 +507,7 @@ class SkillGenerator:
     # ---- stage boundary -------------------------------------------------------------------
 
     def _stage_boundary(self, regret: RegretFn) -> dict[str, float]:
-        """SPEC §7.3 steps 1-5 and 7 (step 6, the agent snapshot, is the trainer's)."""
+        """docs/reference.md §7.3 steps 1-5 and 7 (step 6, the agent snapshot, is the trainer's)."""
         s = self.settings
         self._stage_epoch = 0
         self._reset_generator()
@@ -561,7 +561,7 @@ class SkillGenerator:
         conf_log_jacobian: Tensor,
         keep_stats: bool,
     ) -> _StepStats | None:
-        """One Adam step on loss = mean(−log q·R̂ − w2·kl) − w3·mean(conf) (SPEC §7.3 step 4)."""
+        """One Adam step on loss = mean(−log q·R̂ − w2·kl) − w3·mean(conf) (docs/reference.md §7.3 step 4)."""
         s = self.settings
         mu, sigma = self._mu, self._sigma()
         z = torch.tanh(mu + sigma * self._noise(s.batch))  # reparameterised: gradient into μ, σ
@@ -605,7 +605,7 @@ class SkillGenerator:
         )
 
     def _window_samples(self, means: Tensor, stds: Tensor) -> Tensor:
-        """B samples of the uniform window mixture, clamped into q's open support (SPEC §15.5)."""
+        """B samples of the uniform window mixture, clamped into q's open support (docs/reference.md §15.5)."""
         k = means.shape[0]
         rows = torch.as_tensor(self._rng.integers(0, k, self.settings.batch), device=self.device)
         samples = means[rows] + stds[rows] * self._noise(self.settings.batch)

@@ -1,4 +1,4 @@
-"""Networks shared by every method: MLP, tanh-Gaussian policy, twin Q and the encoder φ (SPEC §2).
+"""Networks shared by every method: MLP, tanh-Gaussian policy, twin Q and the encoder φ (docs/reference.md §2).
 
 Initialisation and clamps follow the authors' garage modules:
 

@@ -1,4 +1,4 @@
-"""Soft actor-critic on skill-conditioned inputs ``[s, z]``, shared by every method (SPEC §6.2, §7.6).
+"""Soft actor-critic on skill-conditioned inputs ``[s, z]``, shared by every method (docs/reference.md §6.2, §7.6).
 
 One :meth:`SAC.update` is, in the authors' order: critic (target with the ``(1 − done)`` mask, min of the
 target Qs, α detached, ½·MSE + ½·MSE under one optimiser) → actor (online Qs, reparameterised TanhNormal) →
@@ -32,7 +32,7 @@ def soft_target(
     gamma: float,
 ) -> Tensor:
     """y = r + (1 − done)·γ·(min(Q̄1, Q̄2)(s′, a′) − α·log π(a′|s′)); ``done`` is 1 on every path's last step
-    (time limit treated as terminal, SPEC §3), so the final transition never bootstraps."""
+    (time limit treated as terminal, docs/reference.md §3), so the final transition never bootstraps."""
     return rewards + (torch.minimum(target_q1, target_q2) - alpha * next_log_pi) * gamma * (1.0 - dones)
 
 
@@ -45,7 +45,7 @@ def estimate_value(
     n_samples: int,
     precision: str,
 ) -> Tensor:
-    """V(z) = mean over ``n_samples`` a ~ π(·|[s0,z]) of min(Q1,Q2)([s0,z],a) − α·log π(a|[s0,z]) (SPEC §7.6).
+    """V(z) = mean over ``n_samples`` a ~ π(·|[s0,z]) of min(Q1,Q2)([s0,z],a) − α·log π(a|[s0,z]) (docs/reference.md §7.6).
 
     ``s0`` is ``[obs_dim]``, ``[1, obs_dim]`` or ``[B, obs_dim]``; ``skills`` ``[B, d]``; returns ``[B]``.
     Actions are plain (non-reparameterised) samples and their log-prob is recomputed from the action, as in
@@ -67,7 +67,7 @@ def estimate_value(
 
 
 class SACSnapshot:
-    """A frozen copy of π, Q1, Q2 and log α (no target Qs) for the previous-stage value V_last (SPEC §7.3)."""
+    """A frozen copy of π, Q1, Q2 and log α (no target Qs) for the previous-stage value V_last (docs/reference.md §7.3)."""
 
     def __init__(self, policy: TanhGaussianPolicy, q: TwinQ, log_alpha: Tensor, precision: str):
         self.policy = copy.deepcopy(policy).requires_grad_(False)
@@ -173,7 +173,7 @@ class SAC:
 
     @torch.no_grad()
     def value(self, s0: Tensor, skills: Tensor, n_samples: int) -> Tensor:
-        """V(z) with the current π, Q1, Q2, α (SPEC §7.6), ``[B]``.
+        """V(z) with the current π, Q1, Q2, α (docs/reference.md §7.6), ``[B]``.
 
         Always fp32, also under ``precision=bf16``: RSD's regret is V_current − V_last, a difference of two
         values of similar size that bf16 hidden features would blur; the generator calls it on a few hundred

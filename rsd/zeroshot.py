@@ -1,4 +1,4 @@
-"""Zero-shot goal reaching (paper Table 1: FD / AR), SPEC §8.2 and §15.9–15.12.
+"""Zero-shot goal reaching (paper Table 1: FD / AR), docs/reference.md §8.2 and §15.9–15.12.
 
 For every goal g of the env's fixed list (one per free cell, `rsd.envs.maze.zero_shot_goals`) one episode of T
 steps runs from a fresh reset s_0. The goal state s_g is s_0 with its xy replaced by g. The skill given to the
@@ -7,16 +7,16 @@ policy depends on the method ("variant"):
     rsd       z = ψ(φ(s_g)) = tanh(2φ(s_g)/T), fixed                           (authors' code)
     metra-f   z = normalize(φ(s_g) − φ(s_0)), fixed                            (authors' code)
     metra-d   z_t = normalize(φ(s_g) − φ(s_t)), recomputed every step          (authors' helper)
-    lsd-f/-d  as metra-f/-d with LSD's φ                                       (our choice, SPEC §15.12)
-    diayn     z = the mean of q(z | s_g)                                       (our choice, SPEC §15.12)
+    lsd-f/-d  as metra-f/-d with LSD's φ                                       (our choice, docs/reference.md §15.12)
+    diayn     z = the mean of q(z | s_g)                                       (our choice, docs/reference.md §15.12)
     dads      z = the candidate, out of 1,000 from N(0, I), whose predicted mean xy step μ_xy(s_0, z) has
-              the largest cosine with the goal direction g − xy(s_0)           (our choice, SPEC §15.12)
+              the largest cosine with the goal direction g − xy(s_0)           (our choice, docs/reference.md §15.12)
 
 Success rules: "early-stop" (default; the authors' iod code) — success as soon as ‖xy_t − g‖ < threshold and the
 episode stops there, FD = the distance at that step or after step T; "final-distance" (the authors' tests code)
 — no early stop, FD = the final distance, success iff FD < threshold. The threshold is 1.0 for the ant mazes and
 0.25 maze2d units for pointmaze (both in the env's native units). Actions are stochastic by default (fidelity,
-SPEC §15.11).
+docs/reference.md §15.11).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "dads": ("dads",),
 }
 assert sorted(v for vs in VARIANTS.values() for v in vs) == sorted(GOAL_PROTOCOLS)
-#: Success thresholds in native units (SPEC §8.2).
+#: Success thresholds in native units (docs/reference.md §8.2).
 THRESHOLDS = {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
 DADS_CANDIDATES = 1000
 _EPS = 1e-8

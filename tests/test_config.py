@@ -49,9 +49,9 @@ def test_fields_match_the_design():
 def test_every_field_has_a_doc():
     for name in C.FIELD_NAMES:
         assert len(C.FIELD_DOCS[name]) > 10, name
-    # the SPEC-derived settings cite their section
+    # the settings taken from the authors' code cite their section of docs/reference.md
     for name in ("batch_size", "lr_phi", "gen_kl_weight", "kl_mode", "dads_alt_skills"):
-        assert "SPEC §" in C.FIELD_DOCS[name]
+        assert "docs/reference.md §" in C.FIELD_DOCS[name]
 
 
 def test_presets_differ_where_documented():
@@ -73,7 +73,7 @@ def test_presets_differ_where_documented():
         "checkpoint_every": (100, 20),
         "eval_every": (500, 50),
     }
-    assert authors.lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # SPEC §14 / §15.1
+    assert authors.lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # docs/reference.md §14 / §15.1
 
 
 def test_paper_preset_pointmaze_skill_dim_is_two():

@@ -1,4 +1,4 @@
-"""CoverageGrid (CoverCoords, SPEC §8.1) against the numpy definition."""
+"""CoverageGrid (CoverCoords, docs/reference.md §8.1) against the numpy definition."""
 
 import json
 

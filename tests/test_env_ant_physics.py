@@ -73,7 +73,7 @@ def test_open_floor_ant_is_gymnasiums_model(gym_ant):
 
 
 def test_point_model_is_d4rl_maze2d():
-    """Gymnasium-Robotics' point model already is D4RL's (SPEC §1.3): we use it unedited."""
+    """Gymnasium-Robotics' point model already is D4RL's (docs/reference.md §1.3): we use it unedited."""
     env = make_env("pointmaze-large").unwrapped
     model = env.model
     assert model.opt.timestep == 0.01 and env.frame_skip == 1

@@ -1,4 +1,4 @@
-"""The Gymnasium-Robotics frames are pure translations of D4RL's (SPEC §12.2), reset and walls as D4RL's."""
+"""The Gymnasium-Robotics frames are pure translations of D4RL's (docs/reference.md §12.2), reset and walls as D4RL's."""
 
 import numpy as np
 import pytest

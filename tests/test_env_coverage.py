@@ -1,4 +1,4 @@
-"""Coverage ceilings (SPEC §8.1): every reachable unit cell of the maze, counted by CoverageGrid."""
+"""Coverage ceilings (docs/reference.md §8.1): every reachable unit cell of the maze, counted by CoverageGrid."""
 
 import numpy as np
 import pytest

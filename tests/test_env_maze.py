@@ -1,4 +1,4 @@
-"""Maze geometry in the D4RL frame, the drawing helper and the zero-shot goal list (SPEC §8.2, §15.9)."""
+"""Maze geometry in the D4RL frame, the drawing helper and the zero-shot goal list (docs/reference.md §8.2, §15.9)."""
 
 import matplotlib
 

@@ -1,4 +1,4 @@
-"""CoverCoords protocols (SPEC §8.1, §15.13): skill counts and priors, action mode, per-trajectory cells."""
+"""CoverCoords protocols (docs/reference.md §8.1, §15.13): skill counts and priors, action mode, per-trajectory cells."""
 
 from __future__ import annotations
 

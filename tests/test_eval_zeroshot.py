@@ -1,4 +1,4 @@
-"""Zero-shot goal reaching (SPEC §8.2, §15.10–15.12): the goal state, each variant's skill, both success rules."""
+"""Zero-shot goal reaching (docs/reference.md §8.2, §15.10–15.12): the goal state, each variant's skill, both success rules."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""DIAYN's discriminator loss/reward and DADS's skill-dynamics loss/reward (SPEC §9.2, METRA's dads.py)."""
+"""DIAYN's discriminator loss/reward and DADS's skill-dynamics loss/reward (docs/reference.md §9.2, METRA's dads.py)."""
 
 import math
 

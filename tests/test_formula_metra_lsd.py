@@ -1,4 +1,4 @@
-"""METRA's reward and constraint (mean over dims), its dual step, and LSD's unconstrained spectral φ (SPEC §9)."""
+"""METRA's reward and constraint (mean over dims), its dual step, and LSD's unconstrained spectral φ (docs/reference.md §9)."""
 
 import copy
 import dataclasses

@@ -1,4 +1,4 @@
-"""Network construction, initialisation, clamps and the TanhNormal log-prob (SPEC §2)."""
+"""Network construction, initialisation, clamps and the TanhNormal log-prob (docs/reference.md §2)."""
 
 import math
 

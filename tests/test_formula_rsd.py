@@ -1,4 +1,4 @@
-"""RSD's ψ, φ objective terms and policy reward on hand-made tensors (SPEC §4, §5, §6.1)."""
+"""RSD's ψ, φ objective terms and policy reward on hand-made tensors (docs/reference.md §4, §5, §6.1)."""
 
 import dataclasses
 import math
@@ -77,7 +77,7 @@ def test_direction_gradient_does_not_flow_through_u():
 
 
 def _manual_rsd_loss(method, batch, lam, cfg, detach_u=True):
-    """The §5 φ loss written out independently, with u computed from a separate no-grad forward."""
+    """The docs/reference.md §5 φ loss written out independently, with u computed from a separate no-grad forward."""
     enc = method.encoder
     ps = torch.tanh(2 * enc.mean(batch.obs) / cfg.max_path_length)
     if detach_u:

@@ -1,4 +1,4 @@
-"""rsd.generator.SkillGenerator: RSD's regret-aware skill generator and population (SPEC §7)."""
+"""rsd.generator.SkillGenerator: RSD's regret-aware skill generator and population (docs/reference.md §7)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from rsd.generator import (
     tanh_normal_log_prob,
 )
 
-READY_EPOCH = 3  # buffer ready during epoch 2 => epoch 3 is the first generator epoch (SPEC §3)
+READY_EPOCH = 3  # buffer ready during epoch 2 => epoch 3 is the first generator epoch (docs/reference.md §3)
 
 
 def first_coordinate(z: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,4 @@
-"""rsd._core.Population: the skill-generator population P_z (SPEC §7.2-7.4)."""
+"""rsd._core.Population: the skill-generator population P_z (docs/reference.md §7.2-7.4)."""
 
 from __future__ import annotations
 

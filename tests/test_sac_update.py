@@ -1,4 +1,4 @@
-"""One SAC iteration against an independent re-computation (SPEC §6.2), V(z) (§7.6), clipping and NaN checks."""
+"""One SAC iteration against an independent re-computation (docs/reference.md §6.2), V(z) (§7.6), clipping and NaN checks."""
 
 import copy
 import math

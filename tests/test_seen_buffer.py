@@ -110,7 +110,7 @@ def test_chunked_maximum_matches_brute_force(
 
 
 def test_chunks_reproduce_the_authors_reshape_and_review() -> None:
-    """SPEC §7.3: reshape to [N/B, B, d], log q -> [N/B, B], re-view (not transpose) as [B, N/B],
+    """docs/reference.md §7.3: reshape to [N/B, B, d], log q -> [N/B, B], re-view (not transpose) as [B, N/B],
     max over the last axis."""
     rng = np.random.default_rng(0)
     b, d = 16, 4

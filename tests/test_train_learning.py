@@ -1,5 +1,5 @@
 """Learning: on pointmaze-large at the cpu preset, RSD and METRA cover clearly more of the maze than a
-uniform-random-action policy within a short budget (CoverCoords, authors protocol, SPEC §8.1:
+uniform-random-action policy within a short budget (CoverCoords, authors protocol, docs/reference.md §8.1:
 100 trajectories of 300 steps, skills ~ U[-1, 1]^d, stochastic actions).
 
 "Reach within the budget" is read as: the best of the periodic evaluations (every 10 epochs) in the second

@@ -7,7 +7,7 @@ For every env it times, in the same run and interleaved (so machine noise hits a
 
 * ``batch×N``: :class:`rsd.collect.Collector` with the ``batch`` backend on N MuJoCo threads;
 * ``loop``: the same collector stepping each env's ``MjData`` with ``mj_step`` from Python;
-* ``split``: half the envs stepped here, half in one subprocess worker (the split CPU-PERF.md measured
+* ``split``: half the envs stepped here, half in one subprocess worker (the split that measured
   best for Gymnasium's ant maze), each half with a one-thread ``batch``; an experiment, not a backend;
 * ``sync``: ``gymnasium.vector.SyncVectorEnv`` over the same envs, stepped with the same policy —
   the baseline every ratio is against.
@@ -15,7 +15,7 @@ For every env it times, in the same run and interleaved (so machine noise hits a
 CPU time is this process's (all its threads; the split worker's is not counted): with free cores, wall
 time ≈ CPU time / threads; when the wall time is well above that, other work held the cores.
 
-Targets (issue 3): ≤ 0.4 s per collection on pointmaze-large, ≤ 1.8 s on antmaze-large. Medians of
+Targets: ≤ 0.4 s per collection on pointmaze-large, ≤ 1.8 s on antmaze-large. Medians of
 ``--repeats`` runs are printed; the machine is shared, so compare ratios within one run.
 """
 

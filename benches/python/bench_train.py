@@ -1,4 +1,4 @@
-"""Training wall-clock cost against Stable-Baselines3's SAC (issue 6).
+"""Training wall-clock cost against Stable-Baselines3's SAC.
 
 Runs, in one process and on the same env, a few epochs of (a) SB3 SAC, (b) our METRA, (c) our RSD,
 for every env × size × precision asked for, and prints one markdown table plus a line per target.
@@ -94,7 +94,7 @@ PRECISIONS = ("fp32", "bf16")
 ENVS = ("pointmaze-large", "antmaze-large")
 PARTS = ("collect", "sample", "repr", "sac", "generator")
 
-#: Targets of issue 6 (ours ÷ SB3-fp32 of the time per gradient step; collection share of an epoch).
+#: Performance targets (ours ÷ SB3-fp32 of the time per gradient step; collection share of an epoch).
 TARGET_RATIO = {("metra", "fp32"): 1.5, ("rsd", "fp32"): 1.6, ("metra", "bf16"): 1.0, ("rsd", "bf16"): 1.0}
 TARGET_COLLECT_SHARE = 0.15
 #: Two CoverCoords are in "the same band" when they differ by at most max(cells, fraction × fp32 value).

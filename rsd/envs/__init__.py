@@ -1,4 +1,4 @@
-"""The paper's environments in the D4RL frame, on Gymnasium-Robotics (SPEC §1, §12).
+"""The paper's environments in the D4RL frame, on Gymnasium-Robotics (docs/reference.md §1, §12).
 
 =================  =========================  ====  ====  ===========================================
 name               Gymnasium id               obs   act   what

@@ -1,6 +1,6 @@
-"""``antmaze-medium`` and ``antmaze-large``: D4RL antmaze rebuilt on Gymnasium-Robotics' AntMaze (SPEC §1.2, §12).
+"""``antmaze-medium`` and ``antmaze-large``: D4RL antmaze rebuilt on Gymnasium-Robotics' AntMaze (docs/reference.md §1.2, §12).
 
-Gymnasium's ant model differs from D4RL's in four places (SPEC §12.3); we edit Gymnasium's own ``ant.xml``
+Gymnasium's ant model differs from D4RL's in four places (docs/reference.md §12.3); we edit Gymnasium's own ``ant.xml``
 at load time to D4RL's values — timestep 0.02 (RK4 in both), every geom's
 contact ``solref=(.02, 1)`` and ``solimp=(.8, .8, .01)``, 8 motors with gear 1 and ``ctrlrange ±30`` — so
 with frame_skip 5 one env step is 0.1 s and the policy's [-1, 1] action maps to ±30 torque, as D4RL's
@@ -11,7 +11,7 @@ The map is handed to Gymnasium-Robotics with its rows reversed, which makes the 
 translation of D4RL's: large ``x_d = x + 18, y_d = y + 12``; medium ``x_d = x + 10, y_d = y + 10``.
 Observation (29, float32, D4RL order): torso x, y (D4RL frame), z, quaternion (w, x, y, z), 8 hinge angles,
 6 torso velocities, 8 hinge velocities. Reset: ``qpos = qpos0 + U(±0.1)^15`` around (0, 0),
-``qvel ~ N(0, 0.1²)^14``. D4RL's "reached the fixed goal" termination is not reproduced (SPEC §12.3.5).
+``qvel ~ N(0, 0.1²)^14``. D4RL's "reached the fixed goal" termination is not reproduced (docs/reference.md §12.3 item 5).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from rsd.envs.maze import ANTMAZE_LARGE, ANTMAZE_MEDIUM, MazeGeometry
 
 GYMNASIUM_ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")
 
-# D4RL's locomotion ant.xml (SPEC §1.2, §12.3).
+# D4RL's locomotion ant.xml (docs/reference.md §1.2, §12.3).
 D4RL_TIMESTEP = 0.02
 D4RL_SOLREF = (0.02, 1.0)
 # D4RL sets three solimp values; the last two stay at MuJoCo's defaults (midpoint 0.5, power 2).

@@ -1,6 +1,6 @@
 """Maze maps and their geometry in the D4RL frame: walls, free cells, drawing, zero-shot goals.
 
-Every coordinate here is in the frame of the D4RL environment the paper used (SPEC §1.2-1.3), which is also
+Every coordinate here is in the frame of the D4RL environment the paper used (docs/reference.md §1.2-1.3), which is also
 the frame of ``info["xy"]`` and of the first two observation entries of our envs:
 
 * antmaze (``antmaze-medium``, ``antmaze-large``): cell ``(row i, col j)`` has centre ``(4j − 4, 4i − 4)``;
@@ -10,7 +10,7 @@ the frame of ``info["xy"]`` and of the first two observation entries of our envs
 
 The reference code draws and scores maze2d in "antmaze units" ``x = 4·q1 − 3.2``, ``y = 4·q0 − 3.2``
 (:func:`pointmaze_to_antmaze`); its zero-shot goals for maze2d are antmaze-frame goals mapped back with
-:func:`antmaze_to_pointmaze` (SPEC §8.2).
+:func:`antmaze_to_pointmaze` (docs/reference.md §8.2).
 """
 
 from __future__ import annotations
@@ -218,7 +218,7 @@ def pointmaze_to_antmaze(q: ArrayLike) -> NDArray[np.float64]:
 
 
 def antmaze_to_pointmaze(xy: ArrayLike) -> NDArray[np.float64]:
-    """Antmaze drawing units ``(x, y)`` → maze2d qpos ``((y + 3.2)/4, (x + 3.2)/4)`` (SPEC §8.2)."""
+    """Antmaze drawing units ``(x, y)`` → maze2d qpos ``((y + 3.2)/4, (x + 3.2)/4)`` (docs/reference.md §8.2)."""
     p = np.asarray(xy, dtype=np.float64)
     return np.stack([(p[..., 1] + 3.2) / 4.0, (p[..., 0] + 3.2) / 4.0], axis=-1)
 
@@ -226,7 +226,7 @@ def antmaze_to_pointmaze(xy: ArrayLike) -> NDArray[np.float64]:
 def zero_shot_goals(name: str, seed: int = 0) -> NDArray[np.float64]:
     """The fixed zero-shot goal list of a maze: one goal per free cell, in the env's D4RL frame.
 
-    Goals are drawn in the antmaze frame as the cell centre plus ``U(0, 0.25·4)²`` (SPEC §8.2, §15.9), free
+    Goals are drawn in the antmaze frame as the cell centre plus ``U(0, 0.25·4)²`` (docs/reference.md §8.2, §15.9), free
     cells in row-major order, from ``numpy.random.default_rng(seed)``; for ``pointmaze-large`` the same
     antmaze-large goals are converted to qpos with :func:`antmaze_to_pointmaze`. Shape [N, 2]: 46 goals for
     the large maze, 26 for the medium one.

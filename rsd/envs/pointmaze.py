@@ -1,9 +1,9 @@
-"""``pointmaze-large``: D4RL maze2d-large rebuilt on Gymnasium-Robotics' PointMaze (SPEC §1.3, §12).
+"""``pointmaze-large``: D4RL maze2d-large rebuilt on Gymnasium-Robotics' PointMaze (docs/reference.md §1.3, §12).
 
 The point model of Gymnasium-Robotics is D4RL's (timestep 0.01, Euler, damping 1, gear 100, ctrl ±1, qvel
 clipped to ±5 before every step, frame_skip 1). We hand it the map transposed and with its rows reversed,
 which makes its frame a pure translation of D4RL's qpos frame: ``q0 = x + 3.8``, ``q1 = y + 5.3``
-(SPEC §12.2). Observation ``[q0, q1, v0, v1]`` (float32); actions in [-1, 1]² with a0 driving q0.
+(docs/reference.md §12.2). Observation ``[q0, q1, v0, v1]`` (float32); actions in [-1, 1]² with a0 driving q0.
 Reset as RSD uses it: ``q = (0.9, 0.9) + U(±0.1)²``, ``v ~ N(0, 0.1²)²``.
 """
 
@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, remove_quietly
 from rsd.envs.maze import POINTMAZE_LARGE, MazeGeometry
 
-#: RSD's `reset_to_location([0.9, 0.9])` (SPEC §1.1), inside the start cell whose centre is (0.8, 0.8).
+#: RSD's `reset_to_location([0.9, 0.9])` (docs/reference.md §1.1), inside the start cell whose centre is (0.8, 0.8).
 RESET_Q = (0.9, 0.9)
 RESET_NOISE = 0.1
 QVEL_LIMIT = 5.0

@@ -3,9 +3,9 @@
 A method owns the representation φ (or DADS's skill dynamics), its optimisers and dual variable, the skill
 prior and the intrinsic reward. The trainer calls, per gradient step::
 
-    metrics = method.update_representation(batch)   # φ step then λ step (SPEC §5, §9)
-    rewards = method.rewards(batch)                 # with the updated φ (SPEC §6.1)
-    metrics |= sac.update(batch, rewards)           # Q → π → α → Polyak (SPEC §6.2)
+    metrics = method.update_representation(batch)   # φ step then λ step (docs/reference.md §5, §9)
+    rewards = method.rewards(batch)                 # with the updated φ (docs/reference.md §6.1)
+    metrics |= sac.update(batch, rewards)           # Q → π → α → Polyak (docs/reference.md §6.2)
 
 ``cfg`` is any object with the ``TrainConfig`` attribute names (rsd.config is not imported here, so the
 config module can import these helpers). The ``effective_*`` functions resolve the config's "auto" values.
@@ -32,7 +32,7 @@ DEFAULT_LAMBDA_INIT = 30.0
 
 
 def effective_grad_clip(cfg: Any, method: str | None = None) -> float:
-    """Global-norm gradient clip: ``grad_clip_norm`` −1 (auto) ⇒ 3 for rsd, 0 (off) for the baselines (SPEC §2).
+    """Global-norm gradient clip: ``grad_clip_norm`` −1 (auto) ⇒ 3 for rsd, 0 (off) for the baselines (docs/reference.md §2).
 
     ``method`` defaults to ``cfg.method``.
     """
@@ -56,7 +56,7 @@ def effective_lambda_init(cfg: Any, method: str | None = None) -> float:
 
 
 def effective_skill_dim(cfg: Any) -> int:
-    """Skill dim: ``skill_dim`` 0 (auto) ⇒ 2 for pointmaze-* envs, 4 for ant envs (SPEC §14, §15.2)."""
+    """Skill dim: ``skill_dim`` 0 (auto) ⇒ 2 for pointmaze-* envs, 4 for ant envs (docs/reference.md §14, §15.2)."""
     if int(cfg.skill_dim) > 0:
         return int(cfg.skill_dim)
     env = str(cfg.env)
@@ -104,7 +104,7 @@ def finalize_metrics(losses: Mapping[str, Tensor], extras: Mapping[str, Tensor])
 
 
 def adam(params: Iterable[Tensor], lr: float) -> torch.optim.Adam:
-    """Adam with default betas/eps, as every optimiser of the authors (SPEC §2).
+    """Adam with default betas/eps, as every optimiser of the authors (docs/reference.md §2).
 
     The fused kernel (same update rule) where the device has one: 3–8 % faster per gradient step on the CPU
     (measured at 2×256 and 2×1024), fewer kernel launches on CUDA.
@@ -128,7 +128,7 @@ class Scalar(nn.Module):
 
 
 class Method(abc.ABC):
-    """One skill-discovery method (SPEC §5, §9). Subclasses register their modules and optimisers."""
+    """One skill-discovery method (docs/reference.md §5, §9). Subclasses register their modules and optimisers."""
 
     name: str = ""
 

@@ -1,4 +1,4 @@
-"""DADS (Sharma et al., 2020) as in METRA's ``iod/dads.py`` (SPEC §9.2).
+"""DADS (Sharma et al., 2020) as in METRA's ``iod/dads.py`` (docs/reference.md §9.2).
 
 Skill dynamics q(Δs | s, z) is a Gaussian with fixed std 1 over the BatchNorm-normalised state change; its
 input state and its target pass through BatchNorm layers (momentum 0.01; the target one non-affine) that are in

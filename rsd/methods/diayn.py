@@ -1,4 +1,4 @@
-"""DIAYN (Eysenbach et al., 2019) via METRA's flags ``--inner 0 --unit_length 0 --dual_reg 0`` (SPEC §9.2)."""
+"""DIAYN (Eysenbach et al., 2019) via METRA's flags ``--inner 0 --unit_length 0 --dual_reg 0`` (docs/reference.md §9.2)."""
 
 from __future__ import annotations
 

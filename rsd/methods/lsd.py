@@ -1,4 +1,4 @@
-"""LSD (Park et al., ICLR 2022) via METRA's flags ``--dual_reg 0 --spectral_normalization 1`` (SPEC §9.2)."""
+"""LSD (Park et al., ICLR 2022) via METRA's flags ``--dual_reg 0 --spectral_normalization 1`` (docs/reference.md §9.2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""METRA (Park et al., ICLR 2024) as run by the RSD comparison (SPEC §9.1)."""
+"""METRA (Park et al., ICLR 2024) as run by the RSD comparison (docs/reference.md §9.1)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def metra_constraint(phi_s: Tensor, phi_next: Tensor, dual_slack: float) -> Tens
 
 
 class METRA(Method):
-    """φ maximises mean(r + λ̄·c); log λ minimises log λ · mean(c̄) (§5.1); unit-vector skills."""
+    """φ maximises mean(r + λ̄·c); log λ minimises log λ · mean(c̄) (docs/reference.md §5.1); unit-vector skills."""
 
     name = "metra"
     spectral_norm = False

@@ -1,4 +1,4 @@
-"""RSD's bounded representation, φ objective with dual constraint and goal-distance reward (SPEC §4–§6.1)."""
+"""RSD's bounded representation, φ objective with dual constraint and goal-distance reward (docs/reference.md §4–§6.1)."""
 
 from __future__ import annotations
 
@@ -24,14 +24,14 @@ DIRECTION_EPS = 1e-8
 
 
 def psi(phi: Tensor, max_path_length: int) -> Tensor:
-    """ψ = tanh(2φ/T) (SPEC §4)."""
+    """ψ = tanh(2φ/T) (docs/reference.md §4)."""
     return torch.tanh((2.0 / max_path_length) * phi)
 
 
 def rsd_phi_terms(
     psi_s: Tensor, psi_next: Tensor, psi_0: Tensor, skills: Tensor, max_path_length: int, dual_slack: float
 ) -> dict[str, Tensor]:
-    """Per-transition terms of the φ objective (SPEC §5), each [B].
+    """Per-transition terms of the φ objective (docs/reference.md §5), each [B].
 
     ``direction``: (ψ_s′ − ψ_s)·u with u = (z − ψ_s)/(‖z − ψ_s‖ + 1e-8) computed from a *detached* ψ_s;
     ``constraint``: min(1/T − ‖ψ_s − ψ_s′‖, ε/T); ``centring``: −‖ψ_0‖.
@@ -55,7 +55,7 @@ def rsd_phi_objective(terms: dict[str, Tensor], lam: Tensor, centring_weight: fl
 def rsd_reward(
     psi_s: Tensor, psi_next: Tensor, skills: Tensor, max_path_length: int, max_step: int
 ) -> Tensor:
-    """r = (1/δ)·clip(‖z − ψ_s‖ − ‖z − ψ_s′‖, −kδ, kδ), δ = 1/T (SPEC §6.1), [B]."""
+    """r = (1/δ)·clip(‖z − ψ_s‖ − ‖z − ψ_s′‖, −kδ, kδ), δ = 1/T (docs/reference.md §6.1), [B]."""
     delta = 1.0 / max_path_length
     progress = torch.linalg.vector_norm(skills - psi_s, dim=-1) - torch.linalg.vector_norm(
         skills - psi_next, dim=-1
@@ -73,13 +73,13 @@ class RSD(Method):
             "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
         )
         self.dual: Scalar = self._register("dual", Scalar(effective_lambda_init(cfg, self.name)))
-        # Only the mean network is trained; the std net never gets a gradient (SPEC §2).
+        # Only the mean network is trained; the std net never gets a gradient (docs/reference.md §2).
         self.phi_params = list(self.encoder.parameters())
         self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
         self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Unit vectors: RSD's skills before the buffer is ready (the generator takes over later, SPEC §7.4)."""
+        """Unit vectors: RSD's skills before the buffer is ready (the generator takes over later, docs/reference.md §7.4)."""
         return unit_vector_skills(n, self.skill_dim, rng)
 
     def _psi(self, obs: Tensor) -> Tensor:

@@ -1,4 +1,4 @@
-//! `CoverageGrid`: the CoverCoords metric (SPEC §8.1) — the number of distinct cells
+//! `CoverageGrid`: the CoverCoords metric (docs/reference.md §8.1) — the number of distinct cells
 //! `(floor(x / bin), floor(y / bin))` visited, equal to
 //! `len(np.unique(np.floor(xy / bin), axis=0))`.
 

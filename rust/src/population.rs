@@ -1,4 +1,4 @@
-//! The skill-generator population P_z of RSD (SPEC §7.2–7.4, §7.7).
+//! The skill-generator population P_z of RSD (docs/reference.md §7.2–7.4, §7.7).
 //!
 //! Each member is a diagonal Gaussian `Normal(m_j, diag(σ_j²))` where `m_j = tanh μ_j` is the mean of a
 //! trained generator and `σ_j` its (pre-tanh) scale — the authors evaluate the window with plain Normals,
@@ -6,7 +6,7 @@
 //! regrets, ages or plots to a member across insertions and removals.
 //!
 //! The mixture weights are uniform after every insertion or removal — that is the authors' `p_win`
-//! (RSD.py:383) — and are replaced every epoch by the greedy weights of §7.4 through
+//! (RSD.py:383) — and are replaced every epoch by the greedy weights of docs/reference.md §7.4 through
 //! [`Population::set_weights_from_scores`], which floors them at `min_weight_factor / max_size`.
 
 use rayon::prelude::*;
@@ -428,7 +428,7 @@ impl Population {
         Ok(id)
     }
 
-    /// The greedy weights of SPEC §7.4: `p = softmax(scores)`, `p ← max(p, min_weight_factor / max_size)`
+    /// The greedy weights of docs/reference.md §7.4: `p = softmax(scores)`, `p ← max(p, min_weight_factor / max_size)`
     /// (the configured `max_size`, as the authors), renormalised.
     pub fn set_weights_from_scores(&mut self, scores: &[f64]) -> CoreResult<()> {
         self.check_scores(scores, "scores")?;
@@ -594,7 +594,7 @@ impl Population {
     }
 
     /// Monte-Carlo entropy `−mean log p(z)`, `z ~ p` unclamped (the paper's "entropy of P_z"; the
-    /// authors' code does not compute it, SPEC §7.7).
+    /// authors' code does not compute it, docs/reference.md §7.7).
     pub fn entropy(&self, n_samples: usize, seed: u64) -> CoreResult<f64> {
         if self.is_empty() {
             return core_err!("population is empty: the entropy needs at least one member");

@@ -1,4 +1,4 @@
-//! `TransitionBuffer`: the FIFO replay ring of transitions (SPEC §3).
+//! `TransitionBuffer`: the FIFO replay ring of transitions (docs/reference.md §3).
 //!
 //! Each slot is one contiguous f32 row holding its columns side by side:
 //! `obs | next_obs | actions | skills | done | path id (two u32 words)`. Sampling reads random slots,

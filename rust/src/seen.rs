@@ -1,7 +1,7 @@
 //! `SeenBuffer`: points in representation (ψ) space with exact KD-tree queries.
 //!
 //! RSD needs, for a batch of diagonal Gaussians N(m, diag(s²)), the buffer point of highest density
-//! (SPEC §7.3 "confidence", §7.4 mixture weights). Maximising log N(x; m, s) over x is a nearest-neighbour
+//! (docs/reference.md §7.3 "confidence", §7.4 mixture weights). Maximising log N(x; m, s) over x is a nearest-neighbour
 //! search under the per-query metric Σ_a ((x_a − m_a)/s_a)², which shared-metric trees (scipy, pykdtree)
 //! cannot answer, so we keep our own KD-tree that prunes with each query's own scaling.
 //!
@@ -565,7 +565,7 @@ impl SeenBuffer {
 
     /// For each Gaussian: max over points of log N(x; m, s) = −½ Σ((x−m)/s)² − Σ ln s − (d/2) ln 2π.
     ///
-    /// `chunks = Some(k)` reproduces the authors' chunked maximum (SPEC §7.3): the first (N / k)·k points
+    /// `chunks = Some(k)` reproduces the authors' chunked maximum (docs/reference.md §7.3): the first (N / k)·k points
     /// in insertion order are split into k contiguous chunks of N / k points and each chunk gets its own
     /// maximum; the result is row-major [M, k] and indices are buffer indices.
     pub fn max_log_prob(

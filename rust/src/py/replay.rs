@@ -12,7 +12,7 @@ use pyo3::types::PyDict;
 use super::convert::{check_shape, float_array, positive, seed as seed_arg};
 use crate::replay::{self, BatchMut, Dims, PathRef};
 
-/// FIFO replay ring of transitions, columns stored as contiguous f32 (SPEC §3).
+/// FIFO replay ring of transitions, columns stored as contiguous f32 (docs/reference.md §3).
 #[pyclass(module = "rsd._core")]
 pub struct TransitionBuffer {
     inner: replay::TransitionBuffer,
