@@ -41,7 +41,7 @@ import numpy as np
 import polars as pl
 import polars.selectors as cs
 
-from rsd.results import CONFIG_FILE, COVER_PROTOCOLS, EVAL_FILE, METRICS_FILE, cover_column
+from rsd.results import CHECKPOINT_DIR, CONFIG_FILE, COVER_PROTOCOLS, EVAL_FILE, METRICS_FILE, PICTURES_DIR, cover_column
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -58,7 +58,7 @@ ALIGN_RULES = ("exact", "carry")
 # A folder name as `rsd.runlog.run_name` makes it: {env}__{method}__{seed}__{YYYYmmdd-HHMMSS}[-k].
 _RUN_NAME = re.compile(r"^.+__.+__\d+__\d{8}-\d{6}(-\d+)?$")
 # Folders inside a run folder that never hold run folders (skipped while searching for runs).
-_RUN_SUBFOLDERS = frozenset({"checkpoints", "pictures", "tensorboard"})
+_RUN_SUBFOLDERS = frozenset({CHECKPOINT_DIR, PICTURES_DIR, "tensorboard"})
 _RUNS_SCHEMA = {
     RUN_KEY: pl.String, "run": pl.String, "env": pl.String, "method": pl.String, "seed": pl.Int64,
     "preset": pl.String, "total_env_steps": pl.Int64, "epochs": pl.Int64, "last_env_steps": pl.Int64,
@@ -112,7 +112,7 @@ def _looks_like_run(folder: Path) -> bool:
     return (
         (folder / CONFIG_FILE).is_file()
         or (folder / METRICS_FILE).is_file()
-        or (folder / "checkpoints").is_dir()
+        or (folder / CHECKPOINT_DIR).is_dir()
         or bool(_RUN_NAME.match(folder.name))
     )
 

@@ -12,6 +12,7 @@ RNG states (ByteTensors), numpy ``bit_generator.state`` dicts (arbitrary-size in
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -23,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from rsd import config as config_mod
-from rsd.runlog import CONFIG_FILE, atomic_write, atomic_write_json, fsync_dir
+from rsd.results import CHECKPOINT_DIR, CONFIG_FILE
+from rsd.runfiles import atomic_write, atomic_write_json, fsync_dir
 
 STATE_FILE = "state.pt"
 REPLAY_FILE = "replay.rsdbuf"
@@ -105,7 +107,7 @@ def save_checkpoint(
         raise ValueError(f"epoch must be a non-negative int; got {epoch!r}")
     if not run_dir.is_dir():
         raise CheckpointError(f"run folder {str(run_dir)!r} does not exist")
-    root = run_dir / "checkpoints"
+    root = run_dir / CHECKPOINT_DIR
     root.mkdir(exist_ok=True)
     if isinstance(config, config_mod.TrainConfig):
         config = config_mod.to_dict(config_mod.resolve(config))
@@ -133,6 +135,9 @@ def save_checkpoint(
         atomic_write_json(tmp / MANIFEST_FILE, manifest)
         final = root / checkpoint_name(epoch)
         _move_into_place(tmp, final)
+    except RuntimeError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise _as_os_error(e, tmp) from e
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -140,6 +145,19 @@ def save_checkpoint(
     if keep_last:
         prune_checkpoints(run_dir, keep_last, config_hash, known_valid=final)
     return final
+
+
+#: What torch.save's C++ writer reports inside a RuntimeError, for the errors a full or read-only disk causes.
+_WRITE_FAILURES = {"No space left on device": errno.ENOSPC, "Read-only file system": errno.EROFS,
+                   "Disk quota exceeded": errno.EDQUOT}
+
+
+def _as_os_error(error: RuntimeError, where: Path) -> BaseException:
+    """torch.save reports a failed write as RuntimeError; give it back the OSError it was."""
+    for text, code in _WRITE_FAILURES.items():
+        if text in str(error):
+            return OSError(code, os.strerror(code), str(where))
+    return error
 
 
 def _move_into_place(tmp: Path, final: Path) -> None:
@@ -156,7 +174,7 @@ def _move_into_place(tmp: Path, final: Path) -> None:
 
 def list_checkpoints(run_dir: str | os.PathLike[str]) -> list[Path]:
     """Checkpoint folders of a run (complete or not), oldest epoch first; temporary folders are skipped."""
-    root = Path(run_dir) / "checkpoints"
+    root = Path(run_dir) / CHECKPOINT_DIR
     if not root.is_dir():
         return []
     found = [(int(m.group(1)), p) for p in root.iterdir() if p.is_dir() and (m := _NAME.match(p.name))]
@@ -284,7 +302,7 @@ def load_checkpoint(
         return state, None
     try:
         replay = _core.TransitionBuffer.load(str(path / REPLAY_FILE))
-    except ValueError as e:
+    except (ValueError, OSError, MemoryError) as e:
         raise CheckpointError(f"{path / REPLAY_FILE}: {e}") from None
     return state, replay
 
@@ -331,7 +349,7 @@ def prune_checkpoints(
     if keep_last < 1:
         raise ValueError(f"keep_last must be >= 1; got {keep_last}")
     run_dir = Path(run_dir)
-    _remove_leftovers(run_dir / "checkpoints")
+    _remove_leftovers(run_dir / CHECKPOINT_DIR)
     all_cps = list_checkpoints(run_dir)
     keep = set(all_cps[-keep_last:])
     newest_valid = _newest_valid(all_cps, config_hash, known_valid)

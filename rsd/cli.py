@@ -96,6 +96,9 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                    help="override any setting listed below (repeatable)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest valid checkpoint")
+    p.add_argument("--restart", action="store_true",
+                   help="with --resume: when RUN_DIR has no valid checkpoint, train it again from epoch 0 after "
+                        "moving what it holds into RUN_DIR/discarded-TIME/ (without this, such a resume stops)")
     p.add_argument("--tensorboard", action="store_true", default=None, help="also write TensorBoard events")
 
 
@@ -185,18 +188,20 @@ def _resume_refusal(given: str, key: str, stored: Any) -> ConfigError:
 def cmd_train(args: argparse.Namespace) -> int:
     from rsd.runlog import tensorboard_unavailable_reason
 
+    if args.restart and not args.resume:
+        raise ConfigError("--restart needs --resume RUN_DIR")
     cfg = resume_config(args) if args.resume else new_run_config(args)
     if cfg.tensorboard and (reason := tensorboard_unavailable_reason()) is not None:
         raise ConfigError(reason)
-    try:
-        trainer = importlib.import_module("rsd.trainer")
-    except ImportError as e:
-        print(f"rsd: error: the trainer (rsd.trainer) cannot be imported: {e}", file=sys.stderr)
-        return 1
+    from rsd import trainer
+
     resume_dir = Path(args.resume) if args.resume else None
     try:
-        run_dir = trainer.train(cfg, resume_dir=resume_dir)
+        run_dir = trainer.train(cfg, resume_dir=resume_dir, restart=args.restart)
     except trainer.TrainingDiverged as e:
+        print(f"rsd: error: {e}", file=sys.stderr)
+        return 1
+    except trainer.RunWriteError as e:  # a full or read-only disk while writing the run
         print(f"rsd: error: {e}", file=sys.stderr)
         return 1
     print(f"run folder: {run_dir}")

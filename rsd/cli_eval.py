@@ -1,7 +1,7 @@
 """`rsd eval RUN_DIR`: evaluate a run's checkpoint the way the paper does (rsd.eval_run).
 
-CoverCoords under the `authors` and/or `metra` protocol (SPEC §8.1), zero-shot goal reaching on the mazes
-(FD / AR, SPEC §8.2), rows appended to RUN_DIR/eval.parquet (re-evaluating replaces the same evaluation's
+CoverCoords under the `authors` and/or `metra` protocol (docs/reference.md §8.1), zero-shot goal reaching on the mazes
+(FD / AR, docs/reference.md §8.2), rows appended to RUN_DIR/eval.parquet (re-evaluating replaces the same evaluation's
 rows), pictures in RUN_DIR/pictures/, one summary line per checkpoint on stdout.
 """
 
@@ -78,11 +78,18 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--trajectories must be >= 1, got {args.trajectories}")
         if args.device is not None:
             validate_device(args.device)
-        RunDir.open(args.run_dir)
+        run_dir = RunDir.open(args.run_dir)
         epochs = _checkpoints(args.run_dir, args.checkpoint)
+        with run_dir.lock("rsd eval"):  # eval.parquet and the pictures are written into the run folder
+            return _evaluate(args, epochs)
     except (CheckpointError, ConfigError, RunDirError) as e:
         print(f"rsd: error: {e}", file=sys.stderr)
         return 2
+
+
+def _evaluate(args: argparse.Namespace, epochs: list[int | None]) -> int:
+    from rsd.checkpoint import CheckpointError
+    from rsd.runlog import RunDirError
 
     from rsd.eval_run import EvalRequest, evaluate_run
 

@@ -25,7 +25,8 @@ from rsd.config import TrainConfig
 from rsd.evaluate import CoverResult, Rollouts, cover_coords, rollout
 from rsd.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
                          population_schema)
-from rsd.runlog import RunDir, atomic_write
+from rsd.runlog import RunDir, RunDirError
+from rsd.runfiles import RunFileError, read_parquet_checked, verify, write_parquet_checked
 from rsd.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
 
 #: Seeds of the evaluation streams (fixed, so every checkpoint of every run sees the same skills and goals).
@@ -170,26 +171,38 @@ def replace_rows(path: Path, new: pl.DataFrame, key: Sequence[str]) -> pl.DataFr
     """Write ``path`` = its rows whose ``key`` does not occur in ``new``, plus ``new`` (atomically)."""
     if path.exists():
         try:
-            old = pl.read_parquet(path)
-        except Exception as e:  # polars raises several error types for a damaged file
-            raise CheckpointError(f"{path}: unreadable ({e}); move it away to start a new one") from None
+            old = read_parquet_checked(path)
+        except RunFileError as e:
+            raise RunDirError(f"{e}; move it away to start a new one") from None
         keys = new.select(list(key)).unique()
         old = old.join(keys, on=list(key), how="anti", nulls_equal=True)
         frame = pl.concat([old, new], how="diagonal_relaxed")
     else:
         frame = new
     frame = frame.sort(["epoch", *[k for k in key if k != "epoch"]], nulls_last=True, maintain_order=True)
-    atomic_write(path, frame.write_parquet)
+    write_parquet_checked(path, frame)
     return frame
+
+
+def check_rows(path: Path) -> pl.DataFrame | None:
+    """The rows of ``path`` (eval.parquet or population.parquet) after checking its checksum; None when the
+    run has none. RunDirError when the file is damaged or was deleted beside its checksum."""
+    try:
+        if not path.exists():
+            verify(path)
+            return None
+        return read_parquet_checked(path)
+    except RunFileError as e:
+        raise RunDirError(f"{e}; nothing was changed") from None
 
 
 def drop_rows_after(path: Path, epoch: int) -> None:
     """Drop the rows of epochs after ``epoch`` (a resumed run re-evaluates them)."""
-    if path.exists():
-        frame = pl.read_parquet(path)
+    frame = check_rows(path)
+    if frame is not None:
         kept = frame.filter(pl.col("epoch") <= epoch)
         if kept.height != frame.height:
-            atomic_write(path, kept.write_parquet)
+            write_parquet_checked(path, kept)
 
 
 def store(run_path: Path, cfg: TrainConfig, outcome: EvalOutcome) -> None:

@@ -10,6 +10,9 @@ Files of one run folder (see also `rsd.runlog`)::
     eval.parquet       written by `rsd eval`: one row per evaluated trajectory (CoverCoords) or goal (zero-shot)
     population.parquet RSD only: the population P_z at each evaluated epoch (one row per member)
     pictures/          PNG files
+    NAME.sha256        the checksum of each table above (sha256sum format; see rsd.runfiles)
+    .lock              held by the process training or evaluating the run
+    discarded-TIME/    what `rsd train --resume RUN --restart` moved aside instead of overwriting
 
 metrics.parquet columns used by analysis
     epoch (int, from 0), env_steps (int, after the epoch), wall_time (s since the run began),
@@ -44,9 +47,17 @@ from typing import Any
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.parquet"
+METRICS_CSV = "metrics.csv"
 EVAL_FILE = "eval.parquet"
 POPULATION_FILE = "population.parquet"
 PICTURES_DIR = "pictures"
+CHECKPOINT_DIR = "checkpoints"
+#: held (flock) by the process that trains or evaluates the run; holds that process's pid
+LOCK_FILE = ".lock"
+#: where `rsd train --resume --restart` moves what it would otherwise overwrite
+DISCARDED_DIR = "discarded"
+#: the tables that are written with a ``NAME.sha256`` checksum beside them (rsd.runfiles)
+CHECKSUMMED_FILES = (METRICS_FILE, METRICS_CSV, EVAL_FILE, POPULATION_FILE)
 
 COVER_PROTOCOLS = ("authors", "metra")
 GOAL_PROTOCOLS = ("rsd", "metra-f", "metra-d", "lsd-f", "lsd-d", "diayn", "dads")

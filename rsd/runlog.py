@@ -21,18 +21,38 @@ import math
 import numbers
 import os
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
 from rsd import config as config_mod
 from rsd.config import TrainConfig
-from rsd.results import CONFIG_FILE
+from rsd.results import (
+    CHECKPOINT_DIR,
+    CHECKSUMMED_FILES,
+    CONFIG_FILE,
+    DISCARDED_DIR,
+    LOCK_FILE,
+    METRICS_CSV,
+    PICTURES_DIR,
+)
 from rsd.results import METRICS_FILE as METRICS_PARQUET
-METRICS_CSV = "metrics.csv"
-CHECKPOINT_DIR = "checkpoints"
+from rsd.runfiles import (  # noqa: F401  (re-exported: the run folder's writers import them from here)
+    CHECKSUM_SUFFIX,
+    RunFileError,
+    atomic_write,
+    atomic_write_bytes,
+    atomic_write_json,
+    fsync_dir,
+    read_parquet_checked,
+    remove_stale_temporaries,
+    verify,
+    write_csv_checked,
+    write_parquet_checked,
+)
+
 TENSORBOARD_DIR = "tensorboard"
 
 
@@ -40,49 +60,18 @@ class RunDirError(ValueError):
     """A run folder is missing, incomplete or unreadable; the message names the file."""
 
 
-# ---------------------------------------------------------------- atomic files
-
-
-def fsync_dir(path: Path) -> None:
-    """Make a rename inside ``path`` durable (no-op where directories cannot be opened, e.g. Windows)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Call ``write(file)`` on a temporary file next to ``path``, fsync it and rename it onto ``path``."""
-    path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fsync_dir(path.parent)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    atomic_write(path, lambda f: f.write(data))
-
-
-def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+class RunBusyError(RunDirError):
+    """Another process holds the run folder's lock (it is training or evaluating the run)."""
 
 
 # ---------------------------------------------------------------- run folder
+
+
+def os_reason(error: OSError) -> str:
+    """A one-line reason for an OSError: ``"no space left on device (/path)"``."""
+    reason = (error.strerror or str(error)).lower() if error.errno is not None else str(error)
+    where = error.filename if error.filename is not None else ""
+    return f"{reason} ({where})" if where else reason
 
 
 def run_name(cfg: TrainConfig, now: _dt.datetime) -> str:
@@ -130,21 +119,24 @@ class RunDir:
         config_mod.validate(cfg)
         now = now or _dt.datetime.now()
         out = Path(cfg.out)
-        out.mkdir(parents=True, exist_ok=True)
-        base = run_name(cfg, now)
-        path = out / base
-        suffix = 1
-        while True:
-            try:
-                path.mkdir()
-                break
-            except FileExistsError:
-                suffix += 1
-                path = out / f"{base}-{suffix}"
-        digest = config_mod.config_hash(cfg)
-        info = {**_versions(), "config_hash": digest, "created": now.isoformat(timespec="seconds")}
-        atomic_write_json(path / CONFIG_FILE, {**info, "config": config_mod.to_dict(cfg)})
-        (path / CHECKPOINT_DIR).mkdir()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            base = run_name(cfg, now)
+            path = out / base
+            suffix = 1
+            while True:
+                try:
+                    path.mkdir()
+                    break
+                except FileExistsError:
+                    suffix += 1
+                    path = out / f"{base}-{suffix}"
+            digest = config_mod.config_hash(cfg)
+            info = {**_versions(), "config_hash": digest, "created": now.isoformat(timespec="seconds")}
+            atomic_write_json(path / CONFIG_FILE, {**info, "config": config_mod.to_dict(cfg)})
+            (path / CHECKPOINT_DIR).mkdir()
+        except OSError as e:
+            raise RunDirError(f"cannot make a run folder in --out {str(out)!r}: {os_reason(e)}") from None
         fsync_dir(out)
         return cls(path, cfg, digest, info)
 
@@ -169,12 +161,80 @@ class RunDir:
             raise RunDirError(f"{cfg_file}: {e}") from None
         digest = config_mod.config_hash(cfg)
         stored = data.get("config_hash")
-        if stored is not None and stored != digest:
+        if stored is None:
+            raise RunDirError(f"{cfg_file}: has no config_hash, so an edit of its fields cannot be detected; "
+                              "config.json is written once by rsd and must not be edited")
+        if stored != digest:
             raise RunDirError(
                 f"{cfg_file}: stored config_hash {stored} does not match its config ({digest}); the file was edited"
             )
+        checkpoints = path / CHECKPOINT_DIR
+        if checkpoints.exists() and not checkpoints.is_dir():
+            raise RunDirError(f"{checkpoints}: is not a folder; move it away (a run keeps its checkpoints there)")
         info = {k: v for k, v in data.items() if k != "config"}
         return cls(path, cfg, digest, info)
+
+    @contextmanager
+    def lock(self, purpose: str = "training") -> Iterator[None]:
+        """Hold the run folder's lock (``.lock``, flock) for as long as the block runs.
+
+        Training, resuming and ``rsd eval`` write into the folder, so only one process may do so at a time; a
+        second one gets RunBusyError naming the holder's pid. The kernel drops the lock when its holder dies,
+        so a killed run leaves no stale lock. Where flock is unavailable (Windows) the block runs unlocked.
+        """
+        try:
+            import fcntl
+        except ImportError:
+            yield
+            return
+        lock_path = self.path / LOCK_FILE
+        try:
+            f = open(lock_path, "a+")
+        except OSError as e:
+            raise RunDirError(f"{lock_path}: cannot open the run's lock file: {os_reason(e)}") from None
+        with f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or "another process"
+                raise RunBusyError(f"{self.path}: in use by {holder}; wait for it to finish or stop it") from None
+            try:
+                f.truncate(0)
+                f.write(f"pid {os.getpid()} ({purpose})\n")
+                f.flush()
+                yield
+            finally:
+                f.truncate(0)
+                f.flush()
+                fcntl.flock(f, fcntl.LOCK_UN)
+
+    def contents(self) -> list[str]:
+        """What a fresh start of this run would overwrite: checkpoint folders, tables, pictures, events."""
+        held = [f"{CHECKPOINT_DIR}/{p.name}" for p in sorted(self.checkpoints.glob("epoch_*")) if p.is_dir()]
+        for name in (*CHECKSUMMED_FILES, PICTURES_DIR, TENSORBOARD_DIR):
+            if (self.path / name).exists():
+                held.append(name)
+        return held
+
+    def move_aside(self, names: Iterable[str]) -> Path:
+        """Move ``names`` (entries of :meth:`contents`) and their checksum files into a new
+        ``discarded-TIME/`` folder of the run; returns that folder."""
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        dest = self.path / f"{DISCARDED_DIR}-{stamp}"
+        suffix = 1
+        while dest.exists():
+            suffix += 1
+            dest = self.path / f"{DISCARDED_DIR}-{stamp}-{suffix}"
+        (dest / CHECKPOINT_DIR).mkdir(parents=True)
+        for name in names:
+            for entry in (name, name + CHECKSUM_SUFFIX):
+                if (self.path / entry).exists():
+                    os.replace(self.path / entry, dest / entry)
+        self.checkpoints.mkdir(exist_ok=True)
+        fsync_dir(dest)
+        fsync_dir(self.path)
+        return dest
 
     def metrics(self) -> MetricsLog:
         """The metrics log of this run (existing rows are loaded, so a resumed run appends to them)."""
@@ -216,18 +276,21 @@ class MetricsLog:
     def __init__(self, folder: str | os.PathLike[str]):
         self.folder = Path(folder)
         self.rows: list[dict[str, Any]] = []
-        parquet = self.folder / METRICS_PARQUET
-        if parquet.exists():
-            self.rows = self._read(parquet)
+        parquet, csv = self.folder / METRICS_PARQUET, self.folder / METRICS_CSV
+        try:
+            verify(csv)
+            if parquet.exists():
+                self.rows = self._read(parquet)
+            else:
+                verify(parquet)  # a checksum without its file: the file was deleted
+        except RunFileError as e:
+            raise RunDirError(f"{e}; the run's metrics cannot be trusted, so nothing was changed") from None
+        if not parquet.exists() and csv.exists():
+            raise RunDirError(f"{parquet}: missing, but {csv.name} exists (deleted?); nothing was changed")
 
     @staticmethod
     def _read(parquet: Path) -> list[dict[str, Any]]:
-        import polars as pl
-
-        try:
-            frame = pl.read_parquet(parquet)
-        except Exception as e:  # polars raises several error types for a damaged file
-            raise RunDirError(f"{parquet}: unreadable ({e})") from None
+        frame = read_parquet_checked(parquet)
         # Nulls were only padding for keys a row did not have.
         return [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
 
@@ -284,15 +347,13 @@ class MetricsLog:
     def write(self) -> None:
         """Rewrite metrics.parquet and metrics.csv atomically."""
         frame = self.frame()
-        atomic_write(self.parquet_path, frame.write_parquet)
-        atomic_write(self.csv_path, frame.write_csv)
+        write_parquet_checked(self.parquet_path, frame)
+        write_csv_checked(self.csv_path, frame)
 
 
 def read_metrics(run_path: str | os.PathLike[str]) -> Any:
     """The metrics of a run folder as a polars DataFrame."""
-    import polars as pl
-
-    return pl.read_parquet(Path(run_path) / METRICS_PARQUET)
+    return read_parquet_checked(Path(run_path) / METRICS_PARQUET)
 
 
 # ---------------------------------------------------------------- TensorBoard

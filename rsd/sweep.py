@@ -282,6 +282,7 @@ def run_one(config: dict[str, Any]) -> RunResult:
 
 
 def _train_decided(cfg: TrainConfig, label: str) -> RunResult:
+    from rsd.checkpoint import list_checkpoints
     from rsd.runlog import RunDir
     from rsd.trainer import train
 
@@ -298,7 +299,9 @@ def _train_decided(cfg: TrainConfig, label: str) -> RunResult:
         print(f"rsd sweep: {'resuming' if result.resumed else 'new run'} {label} in {run_dir} "
               f"(epoch {result.from_epoch} of {target}, pid {os.getpid()})", flush=True)
         try:
-            train(cfg, resume_dir=run_dir)
+            # An attempt stopped before its first checkpoint only holds rows that training from epoch 0 recomputes;
+            # they are moved aside (restart). An attempt whose checkpoints all fail their checks stops instead.
+            train(cfg, resume_dir=run_dir, restart=not list_checkpoints(run_dir))
         except KeyboardInterrupt:
             print("rsd sweep: interrupted", file=log, flush=True)
             result.status = "interrupted"

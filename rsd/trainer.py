@@ -1,7 +1,7 @@
-"""The training loop: one epoch at a time, top to bottom (SPEC §3).
+"""The training loop: one epoch at a time, top to bottom (docs/reference.md §3).
 
     epoch e:
-      skills  <- generator (RSD, SPEC §7.7) or the method's prior (baselines; RSD before buffer-ready)
+      skills  <- generator (RSD, docs/reference.md §7.7) or the method's prior (baselines; RSD before buffer-ready)
       paths   <- B envs in lockstep, one fixed skill per path, stochastic actions
       buffer  <- paths;  RSD: final-state ψ's -> generator
       if buffer ready: G times { batch <- buffer.sample; φ/λ step; rewards with updated φ; SAC step }
@@ -15,6 +15,7 @@ from its newest valid checkpoint and reproduces the uninterrupted run's metrics 
 
 from __future__ import annotations
 
+import errno
 import math
 import time
 from contextlib import nullcontext
@@ -26,16 +27,25 @@ import torch
 
 from rsd._core import CoverageGrid, TransitionBuffer
 from rsd.batch import Batch
-from rsd.checkpoint import latest_valid_checkpoint, load_checkpoint, save_checkpoint
+from rsd.checkpoint import (
+    CheckpointError,
+    checkpoint_epoch,
+    latest_valid_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+    read_manifest,
+    save_checkpoint,
+)
 from rsd.collect import Collector
-from rsd.config import TrainConfig, config_hash, resolve, validate
+from rsd.config import TrainConfig, resolve, validate
 from rsd.envs import make_env
-from rsd.eval_run import EvalRequest, drop_rows_after, evaluate_agent
+from rsd.eval_run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
 from rsd.eval_run import store as store_evaluation
-from rsd.results import EVAL_FILE, POPULATION_FILE
+from rsd.results import DISCARDED_DIR, EVAL_FILE, METRICS_FILE, PICTURES_DIR, POPULATION_FILE
 from rsd.generator import SkillGenerator
 from rsd.methods import make_method
-from rsd.runlog import Progress, RunDir, TensorBoardLog
+from rsd.runfiles import remove_stale_temporaries
+from rsd.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
 from rsd.sac import SAC
 
 #: Seed offsets of the independent random streams, so that no stream's use shifts another's.
@@ -49,6 +59,28 @@ def stream_seed(seed: int, stream: int) -> int:
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
+
+
+#: The errors of a write that a user can fix by freeing space or permissions (reported in one line, exit 1).
+WRITE_FAILURES = frozenset({errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EACCES, errno.EIO})
+
+
+class RunWriteError(RuntimeError):
+    """Writing the run folder failed (a full or read-only disk); its checkpoints stay valid."""
+
+    def __init__(self, run_path: Path, error: OSError):
+        kept = None
+        for path in reversed(list_checkpoints(run_path)):
+            try:
+                read_manifest(path)
+            except CheckpointError:
+                continue
+            kept = path.name
+            break
+        keeps = f"the newest checkpoint, {kept}, is kept" if kept else "the run has no checkpoint yet"
+        super().__init__(f"cannot write {run_path}: {os_reason(error)}; {keeps}. Free space (or make the "
+                         f"folder writable) and continue with: rsd train --resume {run_path}")
+        self.error = error
 
 
 class Trainer:
@@ -72,12 +104,12 @@ class Trainer:
         self.buffer = TransitionBuffer(cfg.buffer_size, obs_dim, action_dim, self.skill_dim,
                                        seed=stream_seed(cfg.seed, BUFFER_STREAM))
         self.prior_rng = np.random.default_rng(stream_seed(cfg.seed, PRIOR_STREAM))
-        # SPEC §7.6: one fixed start observation for the regret estimate, from a single reset.
+        # docs/reference.md §7.6: one fixed start observation for the regret estimate, from a single reset.
         probe = make_env(cfg.env, seed=stream_seed(cfg.seed, REGRET_S0_STREAM), max_episode_steps=cfg.max_path_length)
         start_obs, _ = probe.reset()
         probe.close()
         self.regret_s0 = torch.as_tensor(np.asarray(start_obs, np.float32), device=self.device)
-        self.last_agent: Any = None  # previous-stage snapshot (SPEC §7.3 step 6); None = V_last ≡ 0
+        self.last_agent: Any = None  # previous-stage snapshot (docs/reference.md §7.3 step 6); None = V_last ≡ 0
         self.train_coverage = CoverageGrid(1.0)
         self.epoch = 0
         self.buffer_ready = False
@@ -91,7 +123,7 @@ class Trainer:
 
     # ---------------------------------------------------------------- one epoch
     def regret(self, z: torch.Tensor) -> torch.Tensor:
-        """Reg(z) = V_current(z) − V_last(z) at the fixed start state (SPEC §7.6)."""
+        """Reg(z) = V_current(z) − V_last(z) at the fixed start state (docs/reference.md §7.6)."""
         s0 = self.regret_s0.expand(z.shape[0], -1)
         value = self.agent.value(s0, z, self.cfg.gen_value_samples)
         if self.last_agent is not None:
@@ -120,7 +152,7 @@ class Trainer:
         self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
         self.train_coverage.add(paths.xy[:, 1:].reshape(-1, 2))
         if self.generator is not None:
-            # SPEC §7.5: ψ of each path's last observation (the state before the final action),
+            # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action),
             # with φ as it was before this epoch's updates.
             last = torch.as_tensor(paths.obs[:, -1], device=self.device)
             self.generator.record_final_states(self.method.represent(last).float().cpu().numpy())
@@ -214,7 +246,7 @@ class Trainer:
         self.buffer = buffer
 
     def checkpoint(self) -> None:
-        save_checkpoint(self.run_dir.path, self.epoch, self.state(), self.buffer, config_hash(self.cfg),
+        save_checkpoint(self.run_dir.path, self.epoch, self.state(), self.buffer, self.run_dir.config_hash,
                         config=self.cfg)
 
     # ---------------------------------------------------------------- the loop
@@ -279,34 +311,67 @@ def epochs_for(cfg: TrainConfig) -> int:
     return max(1, math.ceil(cfg.total_env_steps / per_epoch))
 
 
-def train(cfg: TrainConfig, resume_dir: Path | None = None) -> Path:
-    """Train `cfg` (or continue the run in `resume_dir`) and return the run folder."""
+def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = False) -> Path:
+    """Train `cfg` (or continue the run in `resume_dir`) and return the run folder.
+
+    A resume never deletes what it cannot reproduce. It continues from the newest valid checkpoint after
+    checking the run's own files (metrics, evaluations, population) against their checksums; rows after that
+    checkpoint are dropped, because they are trained and evaluated again. When no checkpoint is valid but the
+    run holds anything, it stops with RunDirError and changes nothing; ``restart=True`` then trains from epoch
+    0 after moving what the run held into ``discarded-TIME/`` inside the run folder (nothing is deleted).
+    """
     cfg = resolve(cfg)
     validate(cfg)
     if resume_dir is None:
         run = RunDir.create(cfg)
-        trainer = Trainer(cfg, run)
     else:
         run = RunDir.open(Path(resume_dir))
-        trainer = Trainer(cfg, run)
-        found, reasons = latest_valid_checkpoint(run.path, config_hash(cfg), expected_config=cfg)
+    with run.lock():
+        try:
+            return _train_locked(cfg, run, resume=resume_dir is not None, restart=restart)
+        except OSError as e:
+            if e.errno not in WRITE_FAILURES:
+                raise
+            raise RunWriteError(run.path, e) from e
+
+
+def _train_locked(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool) -> Path:
+    found = None
+    if resume:
+        remove_stale_temporaries(run.path)
+        remove_stale_temporaries(run.path / PICTURES_DIR)
+        found, reasons = latest_valid_checkpoint(run.path, run.config_hash, expected_config=cfg)
         for reason in reasons:
             print(f"skipping checkpoint: {reason}")
-        if found is not None:
-            state, buffer = load_checkpoint(found, config_hash(cfg), expected_config=cfg,
-                                            map_location=trainer.device)
-            trainer.load_state(state, buffer)
-            trainer.metrics.truncate_after(trainer.epoch - 1)  # rows of the epochs the checkpoint holds
-            for name in (EVAL_FILE, POPULATION_FILE):  # evaluations after the checkpoint are redone
-                drop_rows_after(run.path / name, trainer.epoch)
-            print(f"resuming {run.path} from epoch {trainer.epoch}")
-        else:
-            # A folder made for this run (e.g. by `rsd sweep`) has neither checkpoints nor rows: nothing to report.
-            if reasons or len(trainer.metrics):
-                print(f"no valid checkpoint in {run.path}; starting from epoch 0")
-            trainer.metrics.truncate_after(-1)
-            for name in (EVAL_FILE, POPULATION_FILE):
-                drop_rows_after(run.path / name, -1)
+        # Check the run's own tables before anything is rewritten (RunDirError names a damaged file).
+        metrics = run.metrics()
+        for name in (EVAL_FILE, POPULATION_FILE):
+            check_rows(run.path / name)
+        if found is None and (held := run.contents()):
+            what = "; ".join(reasons) if reasons else "it has never written one"
+            if not restart:
+                raise RunDirError(
+                    f"{run.path}: no valid checkpoint to resume from ({what}). Nothing was changed. The run holds "
+                    f"{', '.join(held)}; to train it again from epoch 0, add --restart, which first moves them into "
+                    f"{run.path}/{DISCARDED_DIR}-TIME/ (nothing is deleted)")
+            moved_to = run.move_aside(held)
+            print(f"restarting {run.path} from epoch 0: no valid checkpoint ({what}); moved {', '.join(held)} "
+                  f"into {moved_to}")
+        elif found is not None:
+            epoch = checkpoint_epoch(found)
+            logged = sum(1 for r in metrics.rows if r["epoch"] < epoch)
+            if logged != epoch:
+                raise RunDirError(
+                    f"{run.path / METRICS_FILE}: holds {logged} rows of the {epoch} epochs checkpoint {found.name} "
+                    f"has trained (rows lost or the file replaced?); nothing was changed")
+    trainer = Trainer(cfg, run)
+    if found is not None:
+        state, buffer = load_checkpoint(found, run.config_hash, expected_config=cfg, map_location=trainer.device)
+        trainer.load_state(state, buffer)
+        trainer.metrics.truncate_after(trainer.epoch - 1)  # rows of the epochs the checkpoint holds
+        for name in (EVAL_FILE, POPULATION_FILE):  # evaluations after the checkpoint are redone
+            drop_rows_after(run.path / name, trainer.epoch)
+        print(f"resuming {run.path} from epoch {trainer.epoch}")
     trainer.run(epochs_for(cfg))
     if trainer.last_eval_summary:
         print(f"last evaluation: {trainer.last_eval_summary}")

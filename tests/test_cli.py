@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import types
 from pathlib import Path
 
 import pytest
@@ -18,18 +17,15 @@ def fake_train(monkeypatch):
     """Replace rsd.trainer.train with a stub that records its arguments and creates a run folder."""
     calls = []
 
-    def train(cfg, resume_dir=None):
+    def train(cfg, resume_dir=None, restart=False):
         calls.append((cfg, resume_dir))
         if resume_dir is not None:
             return Path(resume_dir)
         return RunDir.create(cfg).path
 
-    try:
-        import rsd.trainer as trainer_mod  # the real trainer, once it is on this branch
-    except ImportError:
-        trainer_mod = types.ModuleType("rsd.trainer")
-        monkeypatch.setitem(sys.modules, "rsd.trainer", trainer_mod)
-    monkeypatch.setattr(trainer_mod, "train", train, raising=False)
+    import rsd.trainer as trainer_mod
+
+    monkeypatch.setattr(trainer_mod, "train", train)
     return calls
 
 
@@ -118,13 +114,6 @@ def test_train_builds_the_config_and_prints_the_run_folder(tmp_path, capsys, fak
 def test_default_preset_is_cpu(tmp_path, capsys, fake_train):
     assert run_main([*BASE, "--out", str(tmp_path)], capsys)[0] == 0
     assert fake_train[0][0].preset == "cpu" and fake_train[0][0].hidden_dim == 256
-
-
-def test_missing_trainer_is_reported(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "rsd.trainer", None)
-    code, _, err = run_main([*BASE, "--out", str(tmp_path / "runs")], capsys)
-    assert code == 1 and "rsd.trainer" in err
-    assert not (tmp_path / "runs").exists()
 
 
 # ---------------------------------------------------------------- resume

@@ -137,7 +137,7 @@ def test_metrics_rewrite_is_atomic(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         log.append({"epoch": 1, "a": 2.0})
     assert (tmp_path / "metrics.parquet").read_bytes() == before
-    assert sorted(os.listdir(tmp_path)) == ["metrics.csv", "metrics.parquet"]
+    assert sorted(os.listdir(tmp_path)) == ["metrics.csv", "metrics.csv.sha256", "metrics.parquet", "metrics.parquet.sha256"]
 
 
 def test_truncate_after(tmp_path):

@@ -21,7 +21,7 @@ def test_bad_seed():
 
 
 def test_huge_capacity_is_refused_not_aborted():
-    with pytest.raises(ValueError, match="capacity"):
+    with pytest.raises(MemoryError, match="capacity"):
         TransitionBuffer(2**62, 29, 8, 4)
 
 

@@ -99,7 +99,7 @@ def test_foreign_and_future_files_are_refused(saved, tmp_path):
 
 
 def test_missing_file_and_bad_directory(tmp_path):
-    with pytest.raises(ValueError, match="No such file"):
+    with pytest.raises(FileNotFoundError, match="No such file"):
         TransitionBuffer.load(tmp_path / "nope")
-    with pytest.raises(ValueError, match="could not save"):
+    with pytest.raises(FileNotFoundError, match="could not save"):
         TransitionBuffer(5, 1, 1, 1).save(tmp_path / "missing-dir" / "b")

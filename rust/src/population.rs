@@ -464,8 +464,11 @@ impl Population {
             return core_err!("weights: the population is empty");
         }
         Self::check_weights(weights, self.len(), "weights")?;
-        let total: f64 = weights.iter().sum();
-        self.weights = weights.iter().map(|w| w / total).collect();
+        // Scale by the largest weight first, so that weights near f64::MAX do not sum to infinity.
+        let largest = weights.iter().cloned().fold(0.0, f64::max);
+        let scaled: Vec<f64> = weights.iter().map(|w| w / largest).collect();
+        let total: f64 = scaled.iter().sum();
+        self.weights = scaled.into_iter().map(|w| w / total).collect();
         Ok(())
     }
 
@@ -629,16 +632,16 @@ mod tests {
     fn new_rejects_bad_configuration() {
         assert!(Population::new(0, 5, 0.1, 0.1)
             .unwrap_err()
-            .0
+            .message()
             .contains("dim"));
         assert!(Population::new(2, 0, 0.1, 0.1)
             .unwrap_err()
-            .0
+            .message()
             .contains("max_size"));
         let e = Population::new(2, 5, -0.1, 0.1).unwrap_err();
-        assert!(e.0.contains("dedup_threshold"), "{e}");
+        assert!(e.message().contains("dedup_threshold"), "{e}");
         let e = Population::new(2, 5, 0.1, f64::NAN).unwrap_err();
-        assert!(e.0.contains("min_weight_factor"), "{e}");
+        assert!(e.message().contains("min_weight_factor"), "{e}");
     }
 
     #[test]
@@ -679,31 +682,39 @@ mod tests {
         p.add(&[0.5], &[0.3]).unwrap();
         let e = p.add(&[0.9], &[0.3]).unwrap_err();
         assert_eq!(
-            e.0,
+            e.message(),
             "population is full (max_size=2); remove a member first"
         );
         let mut p = pop2();
-        assert!(p.add(&[0.0], &[0.3, 0.3]).unwrap_err().0.contains("mean"));
-        assert!(p.add(&[0.0, 0.0], &[0.3]).unwrap_err().0.contains("std"));
+        assert!(p
+            .add(&[0.0], &[0.3, 0.3])
+            .unwrap_err()
+            .message()
+            .contains("mean"));
+        assert!(p
+            .add(&[0.0, 0.0], &[0.3])
+            .unwrap_err()
+            .message()
+            .contains("std"));
         assert!(p
             .add(&[f64::NAN, 0.0], &[0.3, 0.3])
             .unwrap_err()
-            .0
+            .message()
             .contains("mean"));
         assert!(p
             .add(&[0.0, 0.0], &[0.3, 0.0])
             .unwrap_err()
-            .0
+            .message()
             .contains("std"));
         assert!(p
             .add(&[0.0, 0.0], &[0.3, -1.0])
             .unwrap_err()
-            .0
+            .message()
             .contains("std"));
         assert!(p
             .add(&[0.0, 0.0], &[f64::INFINITY, 0.3])
             .unwrap_err()
-            .0
+            .message()
             .contains("std"));
         assert!(p.is_empty());
     }
@@ -712,7 +723,7 @@ mod tests {
     fn remove_unknown_id_is_an_error() {
         let mut p = pop2();
         p.add(&[0.0, 0.0], &[0.3, 0.3]).unwrap();
-        assert!(p.remove(7).unwrap_err().0.contains("id"));
+        assert!(p.remove(7).unwrap_err().message().contains("id"));
         assert_eq!(p.len(), 1);
     }
 
@@ -726,14 +737,22 @@ mod tests {
         assert_eq!(p.ids(), &[0, 2, 3]);
         assert_eq!(p.remove_lowest(&[0.5, 0.5, 0.5]).unwrap(), 0);
         assert_eq!(p.ids(), &[2, 3]);
-        assert!(p.remove_lowest(&[1.0]).unwrap_err().0.contains("scores"));
+        assert!(p
+            .remove_lowest(&[1.0])
+            .unwrap_err()
+            .message()
+            .contains("scores"));
         assert!(p
             .remove_lowest(&[1.0, f64::NAN])
             .unwrap_err()
-            .0
+            .message()
             .contains("scores"));
         let mut empty = pop2();
-        assert!(empty.remove_lowest(&[]).unwrap_err().0.contains("empty"));
+        assert!(empty
+            .remove_lowest(&[])
+            .unwrap_err()
+            .message()
+            .contains("empty"));
     }
 
     #[test]
@@ -769,7 +788,11 @@ mod tests {
     #[test]
     fn set_weights_validates_and_renormalises() {
         let mut p = pop2();
-        assert!(p.set_weights(&[1.0]).unwrap_err().0.contains("empty"));
+        assert!(p
+            .set_weights(&[1.0])
+            .unwrap_err()
+            .message()
+            .contains("empty"));
         p.add(&[0.0, 0.0], &[0.3, 0.3]).unwrap();
         p.add(&[0.5, 0.0], &[0.3, 0.3]).unwrap();
         assert!(p.set_weights(&[1.0]).is_err());
@@ -840,29 +863,45 @@ mod tests {
     #[test]
     fn density_calls_reject_empty_and_malformed_input() {
         let p = pop2();
-        assert!(p.log_prob(&[0.0, 0.0]).unwrap_err().0.contains("empty"));
+        assert!(p
+            .log_prob(&[0.0, 0.0])
+            .unwrap_err()
+            .message()
+            .contains("empty"));
         assert!(p
             .component_log_prob(&[0.0, 0.0])
             .unwrap_err()
-            .0
+            .message()
             .contains("empty"));
-        assert!(p.sample(3, 0, None).unwrap_err().0.contains("empty"));
-        assert!(p.entropy(3, 0).unwrap_err().0.contains("empty"));
+        assert!(p
+            .sample(3, 0, None)
+            .unwrap_err()
+            .message()
+            .contains("empty"));
+        assert!(p.entropy(3, 0).unwrap_err().message().contains("empty"));
         let mut p = pop2();
         p.add(&[0.0, 0.0], &[0.3, 0.3]).unwrap();
-        assert!(p.log_prob(&[0.0, 0.0, 0.0]).unwrap_err().0.contains('z'));
-        assert!(p.log_prob(&[0.0, f64::NAN]).unwrap_err().0.contains("NaN"));
-        assert!(p.entropy(0, 0).unwrap_err().0.contains("n_samples"));
+        assert!(p
+            .log_prob(&[0.0, 0.0, 0.0])
+            .unwrap_err()
+            .message()
+            .contains('z'));
+        assert!(p
+            .log_prob(&[0.0, f64::NAN])
+            .unwrap_err()
+            .message()
+            .contains("NaN"));
+        assert!(p.entropy(0, 0).unwrap_err().message().contains("n_samples"));
         assert!(p
             .sample(3, 0, Some((1.0, -1.0)))
             .unwrap_err()
-            .0
+            .message()
             .contains("clamp"));
         assert_eq!(p.log_prob(&[]).unwrap(), Vec::<f64>::new());
         assert!(p
             .sample(usize::MAX / 2, 0, None)
             .unwrap_err()
-            .0
+            .message()
             .contains("n:"));
     }
 
@@ -936,7 +975,7 @@ mod tests {
             let mut b = parts.clone();
             f(&mut b);
             let e = Population::from_parts(b).unwrap_err();
-            assert!(e.0.contains(key), "{e} should name {key}");
+            assert!(e.message().contains(key), "{e} should name {key}");
         };
         bad(&|b| b.ids = vec![1, 1], "ids");
         bad(&|b| b.next_id = 2, "next_id");

@@ -16,9 +16,9 @@ use std::fs::{self, File};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-use crate::core_err;
-use crate::error::{CoreError, CoreResult};
+use crate::error::{human_bytes, physical_memory, try_zeroed_vec, CoreError, CoreResult, Zeroable};
 use crate::rng::Rng;
+use crate::{core_err, format_err};
 
 #[cfg(not(target_endian = "little"))]
 compile_error!("the TransitionBuffer file format assumes a little-endian machine");
@@ -94,10 +94,10 @@ const INITIAL_PATH_SLOTS: usize = 64;
 /// A zeroed array of `n` values. Large columns ask the kernel for transparent huge pages:
 /// sampling touches random rows, and with 4 KiB pages nearly every row costs a TLB miss
 /// (measured: sample(1024) at 1M capacity spends most of its time in page walks without this).
-fn zeroed_column<T: Copy + Default>(n: usize) -> Vec<T> {
-    let v = vec![T::default(); n];
+fn zeroed_column<T: Zeroable>(n: usize, what: &str) -> CoreResult<Vec<T>> {
+    let v = try_zeroed_vec(n, what)?;
     advise_huge_pages(&v);
-    v
+    Ok(v)
 }
 
 fn advise_huge_pages<T>(v: &[T]) {
@@ -146,18 +146,25 @@ impl TransitionBuffer {
             }
         }
         let cap = dims.capacity;
-        let total = cap
-            .checked_mul(dims.row_width())
-            .and_then(|n| n.checked_mul(4));
-        if total.is_none_or(|bytes| bytes > isize::MAX as usize / 2) {
-            return core_err!("capacity: {cap} transitions of this size do not fit in memory");
-        }
+        let words = cap.checked_mul(dims.row_width());
+        let what = format!(
+            "capacity: {cap} transitions of {} bytes",
+            dims.row_width() * 4
+        );
+        let rows = match words {
+            Some(n) => zeroed_column(n, &what)?,
+            None => {
+                return Err(CoreError::OutOfMemory(format!(
+                    "{what}: cannot allocate more bytes than an address space holds"
+                )))
+            }
+        };
         let path_slots = INITIAL_PATH_SLOTS.min(cap);
-        // vec![0.0; n] maps zeroed pages lazily: a 3M buffer costs memory only as it fills.
+        // Zeroed pages are mapped lazily: a 3M buffer costs memory only as it fills.
         Ok(TransitionBuffer {
             dims,
-            rows: zeroed_column(cap * dims.row_width()),
-            s0: vec![0.0; path_slots * dims.obs],
+            rows,
+            s0: try_zeroed_vec(path_slots * dims.obs, "s0")?,
             path_slots,
             len: 0,
             head: 0,
@@ -219,6 +226,9 @@ impl TransitionBuffer {
             if let Some(i) = col.iter().position(|v| !v.is_finite()) {
                 return core_err!("{name}: contains NaN or inf (row {})", i / width);
             }
+        }
+        if let Some(i) = p.dones.iter().position(|&v| v != 0.0 && v != 1.0) {
+            return core_err!("dones: must be 0 or 1, got {} (row {i})", p.dones[i]);
         }
         Ok(())
     }
@@ -294,8 +304,27 @@ impl TransitionBuffer {
         if self.len == 0 {
             return core_err!("cannot sample from an empty buffer: add a path first");
         }
+        // The batch's own arrays (five columns and s0) plus these indices must fit in memory.
+        let d = self.dims;
+        let row = (3 * d.obs + d.action + d.skill + 1) * 4 + std::mem::size_of::<usize>();
+        let bytes = batch.checked_mul(row);
+        let limit = physical_memory().unwrap_or(isize::MAX as usize);
+        if bytes.is_none_or(|b| b > limit) {
+            let need = bytes.map_or_else(
+                || "more bytes than an address space holds".into(),
+                human_bytes,
+            );
+            return Err(CoreError::OutOfMemory(format!(
+                "batch_size: {batch} transitions need {need}, more than this machine's memory ({})",
+                human_bytes(limit)
+            )));
+        }
+        let mut slots = try_zeroed_vec::<usize>(batch, "batch_size")?;
         let n = self.len as u64;
-        Ok((0..batch).map(|_| self.rng.below(n) as usize).collect())
+        for s in slots.iter_mut() {
+            *s = self.rng.below(n) as usize;
+        }
+        Ok(slots)
     }
 
     /// Gather the rows at `slots` (each `< len`) into `out`. Validated by the caller via
@@ -429,12 +458,12 @@ impl<R: Read> HashingReader<R> {
         for piece in buf.chunks_mut(8 << 20) {
             self.inner.read_exact(piece).map_err(|e| {
                 if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                    CoreError(format!(
+                    CoreError::Format(format!(
                         "{}: file is truncated (ended inside the {what} section)",
                         path.display()
                     ))
                 } else {
-                    CoreError(format!("{}: {e}", path.display()))
+                    CoreError::io(path.display(), &e)
                 }
             })?;
         }
@@ -481,7 +510,13 @@ impl TransitionBuffer {
             .unwrap_or(Path::new("."));
         let name = path
             .file_name()
-            .ok_or_else(|| CoreError(format!("path: {} names no file", path.display())))?;
+            .ok_or_else(|| CoreError::Invalid(format!("path: {} names no file", path.display())))?;
+        if let Ok(meta) = fs::symlink_metadata(path) {
+            if !meta.is_file() {
+                // Renaming over it would replace a device node, a FIFO or a link with a regular file.
+                return core_err!("{}: exists and is not a regular file", path.display());
+            }
+        }
         let tmp = dir.join(format!(
             ".{}.tmp-{}",
             name.to_string_lossy(),
@@ -498,7 +533,13 @@ impl TransitionBuffer {
         if result.is_err() {
             let _ = fs::remove_file(&tmp);
         }
-        result.map_err(|e| CoreError(format!("{}: could not save: {e}", path.display())))
+        result.map_err(|e| match e {
+            CoreError::Io { message, errno } => CoreError::Io {
+                message: format!("{}: could not save: {message}", path.display()),
+                errno,
+            },
+            other => other,
+        })
     }
 
     fn write_to(&self, tmp: &Path) -> CoreResult<()> {
@@ -520,7 +561,10 @@ impl TransitionBuffer {
         let sum = w.sum.0;
         w.inner.write_all(&sum.to_le_bytes())?;
         w.inner.write_all(END_MAGIC)?;
-        let file = w.inner.into_inner().map_err(|e| CoreError(e.to_string()))?;
+        let file = w
+            .inner
+            .into_inner()
+            .map_err(|e| CoreError::from(e.into_error()))?;
         file.sync_all()?;
         Ok(())
     }
@@ -528,7 +572,12 @@ impl TransitionBuffer {
     /// Read a buffer written by [`Self::save`]; refuses foreign, truncated or corrupt files.
     pub fn load(path: &Path) -> CoreResult<Self> {
         let shown = path.display();
-        let file = File::open(path).map_err(|e| CoreError(format!("{shown}: {e}")))?;
+        let meta = fs::metadata(path).map_err(|e| CoreError::io(&shown, &e))?;
+        if !meta.is_file() {
+            // A FIFO would block the open, a device would read forever: only regular files hold buffers.
+            return core_err!("{shown}: not a regular file");
+        }
+        let file = File::open(path).map_err(|e| CoreError::io(&shown, &e))?;
         let file_len = file.metadata()?.len();
         let mut r = HashingReader {
             inner: BufReader::with_capacity(1 << 20, file),
@@ -536,13 +585,13 @@ impl TransitionBuffer {
         };
         let mut magic = [0u8; 8];
         if r.inner.read_exact(&mut magic).is_err() || &magic != MAGIC {
-            return core_err!("{shown}: not an rsd TransitionBuffer file (bad magic)");
+            return format_err!("{shown}: not an rsd TransitionBuffer file (bad magic)");
         }
         let mut v = [0u8; 8];
         r.take(&mut v, "header", path)?;
         let version = u32::from_le_bytes([v[0], v[1], v[2], v[3]]);
         if version != VERSION {
-            return core_err!(
+            return format_err!(
                 "{shown}: TransitionBuffer file version {version} is not supported (this build reads {VERSION})"
             );
         }
@@ -551,7 +600,7 @@ impl TransitionBuffer {
         let [cap, obs, action, skill, len, head, next_path_id, path_slots, r0, r1, r2, r3] = h;
         let as_usize = |v: u64, what: &str| {
             usize::try_from(v)
-                .map_err(|_| CoreError(format!("{shown}: corrupt header ({what} = {v})")))
+                .map_err(|_| CoreError::Format(format!("{shown}: corrupt header ({what} = {v})")))
         };
         let dims = Dims {
             capacity: as_usize(cap, "capacity")?,
@@ -577,50 +626,72 @@ impl TransitionBuffer {
                 .checked_mul(row_bytes)
                 .is_some_and(|b| b <= file_len.saturating_mul(1 << 40));
         if !sane {
-            return core_err!("{shown}: corrupt header (inconsistent sizes)");
+            return format_err!("{shown}: corrupt header (inconsistent sizes)");
         }
-        let mut buf = TransitionBuffer::new(dims, 0)?;
-        buf.len = len;
-        buf.head = head;
-        buf.next_path_id = next_path_id;
-        buf.path_slots = path_slots;
-        buf.s0 = vec![0.0; path_slots * dims.obs];
-        buf.rng = Rng::from_state([r0, r1, r2, r3])
-            .ok_or_else(|| CoreError(format!("{shown}: corrupt header (zero RNG state)")))?;
+        let rng = Rng::from_state([r0, r1, r2, r3]).ok_or_else(|| {
+            CoreError::Format(format!("{shown}: corrupt header (zero RNG state)"))
+        })?;
+        let mut buf = TransitionBuffer {
+            dims,
+            rows: Vec::new(),
+            s0: Vec::new(),
+            path_slots,
+            len,
+            head,
+            next_path_id,
+            rng,
+        };
         let n = buf.filled();
-        // Refuse a short file before allocating-and-reading gigabytes of it.
-        let expect = 8 + 8 + 96 + n as u64 * row_bytes + (path_slots * dims.obs) as u64 * 4 + 16;
-        if file_len < expect {
-            return core_err!("{shown}: file is truncated ({file_len} bytes, expected {expect})");
+        let w = dims.row_width();
+        // The header's sizes must account for the file's length exactly. Checked before anything is
+        // allocated, so the reads below are bounded by the file's own size.
+        let expect = (n as u64)
+            .checked_mul(row_bytes)
+            .and_then(|rows| {
+                rows.checked_add((path_slots as u64).checked_mul(dims.obs as u64 * 4)?)
+            })
+            .and_then(|data| data.checked_add(8 + 8 + 96 + 16));
+        match expect {
+            Some(e) if file_len < e => {
+                return format_err!("{shown}: file is truncated ({file_len} bytes, expected {e})")
+            }
+            Some(e) if file_len > e => {
+                return format_err!(
+                    "{shown}: file has {} unexpected trailing bytes",
+                    file_len - e
+                )
+            }
+            Some(_) => {}
+            None => return format_err!("{shown}: corrupt header (inconsistent sizes)"),
         }
-        if file_len > expect {
-            return core_err!(
-                "{shown}: file has {} unexpected trailing bytes",
-                file_len - expect
-            );
-        }
-        r.take(
-            f32_bytes_mut(&mut buf.rows[..n * dims.row_width()]),
-            "transitions",
-            path,
-        )?;
+        let mut rows = try_zeroed_vec::<f32>(n * w, "transitions")?;
+        r.take(f32_bytes_mut(&mut rows), "transitions", path)?;
+        buf.s0 = try_zeroed_vec::<f32>(path_slots * dims.obs, "s0")?;
         r.take(f32_bytes_mut(&mut buf.s0), "s0", path)?;
         let computed = r.sum.0;
         let mut trailer = [0u8; 16];
         r.inner
             .read_exact(&mut trailer)
-            .map_err(|_| CoreError(format!("{shown}: file is truncated (no trailer)")))?;
+            .map_err(|_| CoreError::Format(format!("{shown}: file is truncated (no trailer)")))?;
         let mut stored = [0u8; 8];
         stored.copy_from_slice(&trailer[..8]);
         if &trailer[8..] != END_MAGIC {
-            return core_err!("{shown}: file is truncated or corrupt (bad end marker)");
+            return format_err!("{shown}: file is truncated or corrupt (bad end marker)");
         }
         if u64::from_le_bytes(stored) != computed {
-            return core_err!("{shown}: checksum mismatch, the file is corrupt");
+            return format_err!("{shown}: checksum mismatch, the file is corrupt");
+        }
+        // Only now, with the header verified, allocate the buffer's full capacity.
+        if rows.len() == dims.capacity * w {
+            buf.rows = rows;
+            advise_huge_pages(&buf.rows);
+        } else {
+            buf.rows = zeroed_column(dims.capacity * w, "capacity")?;
+            buf.rows[..n * w].copy_from_slice(&rows);
         }
         let live_ok = (0..n).all(|slot| buf.path_id(slot) < next_path_id);
         if !live_ok {
-            return core_err!("{shown}: corrupt path table");
+            return format_err!("{shown}: corrupt path table");
         }
         Ok(buf)
     }
@@ -760,7 +831,7 @@ mod tests {
             dones: &d,
             t: 3,
         };
-        assert!(b.add_path(&bad_len).unwrap_err().0.contains("obs"));
+        assert!(b.add_path(&bad_len).unwrap_err().message().contains("obs"));
         d[1] = f32::NAN;
         let nan = PathRef {
             obs: &o,
@@ -770,7 +841,7 @@ mod tests {
             dones: &d,
             t: 3,
         };
-        assert!(b.add_path(&nan).unwrap_err().0.contains("dones"));
+        assert!(b.add_path(&nan).unwrap_err().message().contains("dones"));
         assert!(TransitionBuffer::new(dims(0), 1).is_err());
         assert_eq!(b.len(), 0);
     }
@@ -799,19 +870,19 @@ mod tests {
         fs::write(&file, &bytes[..bytes.len() - 20]).unwrap();
         assert!(TransitionBuffer::load(&file)
             .unwrap_err()
-            .0
+            .message()
             .contains("truncated"));
         let mut flipped = bytes.clone();
         flipped[200] ^= 0xFF;
         fs::write(&file, &flipped).unwrap();
         assert!(TransitionBuffer::load(&file)
             .unwrap_err()
-            .0
+            .message()
             .contains("corrupt"));
         fs::write(&file, b"hello world, not a buffer").unwrap();
         assert!(TransitionBuffer::load(&file)
             .unwrap_err()
-            .0
+            .message()
             .contains("magic"));
         fs::remove_dir_all(&dir).unwrap();
     }

@@ -1053,32 +1053,40 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error_naming_the_argument() {
-        assert!(SeenBuffer::new(0).unwrap_err().0.contains("dim"));
+        assert!(SeenBuffer::new(0).unwrap_err().message().contains("dim"));
         let mut buf = SeenBuffer::new(2).unwrap();
         assert!(buf
             .extend(&[1.0, 2.0, 3.0])
             .unwrap_err()
-            .0
+            .message()
             .contains("points"));
         assert!(buf
             .extend(&[1.0, f64::NAN])
             .unwrap_err()
-            .0
+            .message()
             .contains("points"));
-        assert!(buf.nearest(&[0.0, 0.0]).unwrap_err().0.contains("empty"));
+        assert!(buf
+            .nearest(&[0.0, 0.0])
+            .unwrap_err()
+            .message()
+            .contains("empty"));
         assert!(buf
             .argmax_log_prob(&[0.0, 0.0], &[1.0, 1.0], Some(1))
             .unwrap_err()
-            .0
+            .message()
             .contains("empty"));
         buf.extend(&[0.0, 0.0, 1.0, 1.0, 2.0, 2.0]).unwrap();
         let m = [0.0, 0.0];
-        let err = |r: CoreResult<Vec<usize>>| r.unwrap_err().0;
-        assert!(buf.nearest(&[0.0]).unwrap_err().0.contains("queries"));
+        let err = |r: CoreResult<Vec<usize>>| r.unwrap_err().message().to_string();
+        assert!(buf
+            .nearest(&[0.0])
+            .unwrap_err()
+            .message()
+            .contains("queries"));
         assert!(buf
             .nearest(&[f64::INFINITY, 0.0])
             .unwrap_err()
-            .0
+            .message()
             .contains("queries"));
         assert!(err(buf.argmax_log_prob(&[0.0], &[1.0], None)).contains("means"));
         assert!(err(buf.argmax_log_prob(&m, &[1.0], None)).contains("stds"));

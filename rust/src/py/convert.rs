@@ -8,8 +8,9 @@ use numpy::{
     PyArray1, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyOverflowError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyBool;
 
 /// A row-major matrix copied out of a numpy array.
 pub struct Matrix<T> {
@@ -46,7 +47,7 @@ impl FromFloat for f64 {
     }
 }
 
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
+pub fn type_name(obj: &Bound<'_, PyAny>) -> String {
     obj.get_type()
         .name()
         .map(|n| n.to_string())
@@ -242,17 +243,55 @@ pub fn to_numpy_2d<'py, T: numpy::Element>(
     Ok(flat.reshape([rows, cols])?.into_any())
 }
 
-/// Require `value > 0` for a size-like argument (taken as i64 so that a negative number is a
-/// `ValueError` naming the argument rather than an `OverflowError`).
-pub fn positive(value: i64, name: &str) -> PyResult<usize> {
-    if value <= 0 {
-        Err(PyValueError::new_err(format!(
-            "{name}: must be > 0, got {value}"
-        )))
-    } else {
-        usize::try_from(value)
-            .map_err(|_| PyValueError::new_err(format!("{name}: {value} is too large")))
+/// A non-negative Python int that fits `u64`, with a message naming `name` otherwise (instead of
+/// PyO3's bare `OverflowError`).
+pub fn non_negative_int(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
+    let value = int_arg(obj, name)?;
+    value.and_then(|v| u64::try_from(v).ok()).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "{name}: must be an integer in [0, 2**64), got {}",
+            obj.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
+    })
+}
+
+/// An int (Python's, numpy's, anything with `__index__`; not a bool or a float) as i128, None when it is
+/// too large for one; TypeError naming `name` for anything else.
+fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Option<i128>> {
+    if obj.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected an int, got bool"
+        )));
     }
+    match obj.extract::<i128>() {
+        Ok(v) => Ok(Some(v)),
+        Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Ok(None),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "{name}: expected an int, got {}",
+            type_name(obj)
+        ))),
+    }
+}
+
+pub fn count_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
+    let value = non_negative_int(obj, name)?;
+    usize::try_from(value)
+        .map_err(|_| PyValueError::new_err(format!("{name}: too large, got {value}")))
+}
+
+/// A Python int >= 1 that fits `usize`, named in every message (also for ints too large for C).
+pub fn positive_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
+    let too_large = || {
+        let shown = obj.repr().map(|r| r.to_string()).unwrap_or_default();
+        PyValueError::new_err(format!("{name}: {shown} is too large"))
+    };
+    let value = int_arg(obj, name)?.ok_or_else(too_large)?;
+    if value <= 0 {
+        return Err(PyValueError::new_err(format!(
+            "{name}: must be > 0, got {value}"
+        )));
+    }
+    usize::try_from(value).map_err(|_| too_large())
 }
 
 /// Require `0 <= value < 2**64` for a seed.

@@ -1,6 +1,6 @@
 //! The PyO3 layer: module `rsd._core`. One file per class; shared conversion in `convert`.
 
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::error::CoreError;
@@ -13,7 +13,19 @@ mod seen;
 
 impl From<CoreError> for PyErr {
     fn from(e: CoreError) -> PyErr {
-        PyValueError::new_err(e.0)
+        match e {
+            CoreError::Invalid(m) | CoreError::Format(m) => PyValueError::new_err(m),
+            CoreError::OutOfMemory(m) => PyMemoryError::new_err(m),
+            // OSError(errno, message) becomes the errno's subclass (FileNotFoundError, PermissionError, ...).
+            CoreError::Io {
+                message,
+                errno: Some(errno),
+            } => PyOSError::new_err((errno, message)),
+            CoreError::Io {
+                message,
+                errno: None,
+            } => PyOSError::new_err(message),
+        }
     }
 }
 

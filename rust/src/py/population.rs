@@ -6,9 +6,11 @@
 use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyInt, PyString, PyTuple};
+use pyo3::types::{PyDict, PyString, PyTuple};
 
-use super::convert::{float_matrix, float_vector, to_numpy_2d, Matrix};
+use super::convert::{
+    count_arg, float_matrix, float_vector, non_negative_int, to_numpy_2d, type_name, Matrix,
+};
 use crate::population::{Population as Core, PopulationParts};
 
 const FORMAT: &str = "rsd.Population";
@@ -32,36 +34,6 @@ const DICT_KEYS: [&str; 11] = [
 #[pyclass(module = "rsd._core")]
 pub struct Population {
     inner: Core,
-}
-
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
-    obj.get_type()
-        .name()
-        .map(|n| n.to_string())
-        .unwrap_or_else(|_| "object".into())
-}
-
-/// A non-negative Python int that fits `u64`, with a message naming `name` otherwise (instead of
-/// PyO3's bare `OverflowError`).
-fn non_negative_int(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
-    if !obj.is_instance_of::<PyInt>() || obj.is_instance_of::<PyBool>() {
-        return Err(PyTypeError::new_err(format!(
-            "{name}: expected an int, got {}",
-            type_name(obj)
-        )));
-    }
-    obj.extract::<u64>().map_err(|_| {
-        PyValueError::new_err(format!(
-            "{name}: must be an integer in [0, 2**64), got {}",
-            obj.repr().map(|r| r.to_string()).unwrap_or_default()
-        ))
-    })
-}
-
-fn count_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
-    let value = non_negative_int(obj, name)?;
-    usize::try_from(value)
-        .map_err(|_| PyValueError::new_err(format!("{name}: too large, got {value}")))
 }
 
 /// The `clamp` argument: `None` (no clamping) or a `(low, high)` pair of floats.
@@ -196,10 +168,8 @@ impl Population {
     }
 
     /// Remove the member with this id. Weights become uniform.
-    fn remove(&mut self, id: i64) -> PyResult<()> {
-        let id = u64::try_from(id).map_err(|_| {
-            PyValueError::new_err(format!("id: no member with id {id} (ids are >= 0)"))
-        })?;
+    fn remove(&mut self, id: &Bound<'_, PyAny>) -> PyResult<()> {
+        let id = non_negative_int(id, "id")?;
         Ok(self.inner.remove(id)?)
     }
 

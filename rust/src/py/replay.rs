@@ -9,7 +9,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::{check_shape, float_array, positive, seed as seed_arg};
+use super::convert::{check_shape, count_arg, float_array, positive_arg, seed as seed_arg};
 use crate::replay::{self, BatchMut, Dims, PathRef};
 
 /// FIFO replay ring of transitions, columns stored as contiguous f32 (docs/reference.md §3).
@@ -194,17 +194,17 @@ impl TransitionBuffer {
     #[new]
     #[pyo3(signature = (capacity, obs_dim, action_dim, skill_dim, seed = 0))]
     fn new(
-        capacity: i64,
-        obs_dim: i64,
-        action_dim: i64,
-        skill_dim: i64,
+        capacity: &Bound<'_, PyAny>,
+        obs_dim: &Bound<'_, PyAny>,
+        action_dim: &Bound<'_, PyAny>,
+        skill_dim: &Bound<'_, PyAny>,
         seed: i128,
     ) -> PyResult<Self> {
         let dims = Dims {
-            capacity: positive(capacity, "capacity")?,
-            obs: positive(obs_dim, "obs_dim")?,
-            action: positive(action_dim, "action_dim")?,
-            skill: positive(skill_dim, "skill_dim")?,
+            capacity: positive_arg(capacity, "capacity")?,
+            obs: positive_arg(obs_dim, "obs_dim")?,
+            action: positive_arg(action_dim, "action_dim")?,
+            skill: positive_arg(skill_dim, "skill_dim")?,
         };
         Ok(TransitionBuffer {
             inner: replay::TransitionBuffer::new(dims, seed_arg(seed, "seed")?)?,
@@ -243,8 +243,12 @@ impl TransitionBuffer {
 
     /// `batch_size` transitions drawn uniformly with replacement: a dict of float32 arrays
     /// `obs, next_obs, actions, skills, s0 [batch, ·]` and `dones [batch]`.
-    fn sample<'py>(&mut self, py: Python<'py>, batch_size: i64) -> PyResult<Bound<'py, PyDict>> {
-        let batch_size = positive(batch_size, "batch_size")?;
+    fn sample<'py>(
+        &mut self,
+        py: Python<'py>,
+        batch_size: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let batch_size = positive_arg(batch_size, "batch_size")?;
         let slots = self.inner.draw_indices(batch_size)?;
         self.batch_dict(py, &slots)
     }
@@ -281,7 +285,8 @@ impl TransitionBuffer {
     }
 
     /// Position of each slot in FIFO order (0 = oldest transition).
-    fn age_order(&self, slot: usize) -> PyResult<usize> {
+    fn age_order(&self, slot: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let slot = count_arg(slot, "slot")?;
         self.inner.check_slots(&[slot])?;
         Ok(self.inner.age_order(slot))
     }
