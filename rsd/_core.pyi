@@ -27,7 +27,8 @@ class TransitionBuffer:
     ) -> None:
         """Append B paths of equal length: every argument with a leading [B, T] (skills may be [B, skill_dim])."""
     def sample(self, batch_size: int) -> dict[str, npt.NDArray[np.float32]]:
-        """Uniform with replacement: obs, next_obs, actions, skills, s0 [batch, ·] and dones [batch]."""
+        """Uniform with replacement: obs, next_obs, actions, skills, s0 [batch, ·] and dones [batch].
+        MemoryError naming the bytes when the batch cannot fit in the machine's memory."""
     def get(self, indices: npt.NDArray[np.integer]) -> dict[str, npt.NDArray[np.float32]]:
         """The transitions at the given slot indices, as `sample` returns them."""
     def age_order(self, slot: int) -> int:
@@ -49,10 +50,14 @@ class TransitionBuffer:
     def set_rng_state(self, state: list[int] | tuple[int, int, int, int]) -> None: ...
     def clear(self) -> None: ...
     def save(self, path: str | PathLike[str]) -> None:
-        """Write contents, FIFO position and RNG state atomically (temporary file + rename)."""
+        """Write contents, FIFO position and RNG state atomically (temporary file + rename). A path that exists
+        and is not a regular file (a folder, a link, a device) is refused with ValueError; OS failures raise the
+        matching OSError subclass."""
     @staticmethod
     def load(path: str | PathLike[str]) -> TransitionBuffer:
-        """Read a file written by `save`; truncated, corrupt or foreign files raise ValueError."""
+        """Read a file written by `save`; truncated, corrupt or foreign files (and non-regular files such as a
+        FIFO) raise ValueError, a missing file FileNotFoundError. The header is checked against the file's
+        length and checksum before the buffer's capacity is allocated (MemoryError if it cannot be)."""
 
 @final
 class CoverageGrid:

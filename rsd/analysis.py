@@ -41,7 +41,16 @@ import numpy as np
 import polars as pl
 import polars.selectors as cs
 
-from rsd.results import CHECKPOINT_DIR, CONFIG_FILE, COVER_PROTOCOLS, EVAL_FILE, METRICS_FILE, PICTURES_DIR, cover_column
+from rsd.results import (
+    CHECKPOINT_DIR,
+    CONFIG_FILE,
+    COVER_PROTOCOLS,
+    EVAL_FILE,
+    METRICS_FILE,
+    PICTURES_DIR,
+    cover_column,
+)
+from rsd.runfiles import RunFileError, verify
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -209,6 +218,18 @@ def _read_config(folder: Path) -> dict[str, Any] | str:
     return config
 
 
+def _checksum_problem(file: Path) -> str | None:
+    """Why ``file`` fails its checksum (``NAME.sha256``, see rsd.runfiles), None when it passes or has none.
+
+    Checked before polars reads the file: a damaged parquet file can hold wrong values that still parse.
+    """
+    try:
+        verify(file)
+    except RunFileError as e:
+        return f"{file.name}: {_short(e).removeprefix(str(file) + ': ')}"
+    return None
+
+
 def _cover_columns() -> list[str]:
     return [*(cover_column(p) for p in COVER_PROTOCOLS), LEGACY_COVER_COLUMN]
 
@@ -264,7 +285,9 @@ def _read_metrics_many(folders: list[Path], extra: Sequence[str] | None) -> list
     for i, folder in enumerate(folders):
         file = folder / METRICS_FILE
         results.append(f"no {METRICS_FILE} yet (run in progress? the trainer writes it at each checkpoint)")
-        if file.is_file():
+        if (problem := _checksum_problem(file)) is not None:
+            results[i] = problem
+        elif file.is_file():
             try:
                 queries[i] = _scan_metrics(file, extra)
             except Exception as e:
@@ -287,7 +310,9 @@ def _read_evals_many(folders: list[Path]) -> list[pl.DataFrame | Skipped | None]
     results: list[pl.DataFrame | Skipped | None] = [None] * len(folders)
     queries: dict[int, pl.LazyFrame] = {}
     for i, folder in enumerate(folders):
-        if (folder / EVAL_FILE).is_file():
+        if (problem := _checksum_problem(folder / EVAL_FILE)) is not None:
+            results[i] = Skipped(str(folder / EVAL_FILE), f"{problem}; this run's eval.parquet tables leave it out")
+        elif (folder / EVAL_FILE).is_file():
             queries[i] = pl.scan_parquet(folder / EVAL_FILE)
     for i, frame in zip(queries, _collect_each(list(queries.values()))):
         file = str(folders[i] / EVAL_FILE)

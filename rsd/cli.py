@@ -151,6 +151,9 @@ def new_run_config(args: argparse.Namespace) -> TrainConfig:
     cfg = dataclasses.replace(cfg, **{k: v for k, (v, _) in _given_values(args).items()})
     cfg = config_mod.resolve(cfg)
     config_mod.validate(cfg)
+    from rsd.runlog import check_out_folder
+
+    check_out_folder(cfg.out)
     return cfg
 
 

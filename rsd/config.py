@@ -25,6 +25,7 @@ import difflib
 import hashlib
 import json
 import math
+import os
 import typing
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +39,14 @@ PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 # Until `rsd.envs` is importable on every branch (it lands on main with the envs work), validation
 # falls back to this list; the names are the ones `rsd.envs.ENV_NAMES` defines.
 FALLBACK_ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
+
+#: Seeds seed numpy, torch and the core's generators; all take 32 bits.
+SEED_LIMIT = 2**32
+#: The largest total_env_steps accepted: far beyond any run (the paper's longest is ~3·10^8), small enough
+#: that progress counts stay exact.
+MAX_ENV_STEPS = 10**12
+#: The largest value any other integer field accepts (exact in a float, as JSON readers need).
+MAX_INT = 2**53
 
 #: Fields that may change between a run and its resumption; every other field enters :func:`config_hash`.
 RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(
@@ -287,8 +296,11 @@ _NON_NEGATIVE_FLOATS = (
 )
 
 
-def validate(cfg: TrainConfig) -> None:
-    """Raise ConfigError naming the first problem found; auto values are checked after :func:`resolve`."""
+def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
+    """Raise ConfigError naming the first problem found; auto values are checked after :func:`resolve`.
+
+    ``device_must_exist=False`` checks only the device's spelling (a stored run opened on another machine).
+    """
     _validate_types(cfg)
     cfg = resolve(cfg)
     if cfg.method not in METHODS:
@@ -311,10 +323,66 @@ def validate(cfg: TrainConfig) -> None:
     for name in _NON_NEGATIVE_INTS + _NON_NEGATIVE_FLOATS:
         if getattr(cfg, name) < 0:
             raise ConfigError(f"{name} must be >= 0; got {getattr(cfg, name)!r}")
+    _validate_sizes(cfg)
     _validate_ranges(cfg)
-    validate_device(cfg.device)
+    if device_must_exist:
+        validate_device(cfg.device)
+    else:
+        _check_device_name(cfg.device)
     if not cfg.out.strip():
         raise ConfigError("out must be a non-empty folder path")
+
+
+def physical_memory() -> int | None:
+    """Bytes of RAM of this machine, None where the OS does not say."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _human_bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")
+
+
+def memory_estimate(cfg: TrainConfig) -> dict[str, int]:
+    """Bytes the run's replay buffer and networks need at most: ``{"buffer_size": …, "hidden_dim": …}``.
+
+    The buffer holds at most min(buffer_size, total_env_steps) transitions of 2·obs + action + skill + 3 float32
+    words; the networks (policy, twin Q and their targets, the representation, and a previous-stage copy for
+    RSD: at most 7 MLPs) each hold hidden_layers·hidden_dim² weights, stored with their gradient and Adam's two
+    moments (4 copies of float32).
+    """
+    from rsd.envs import ENV_DIMS
+
+    obs, action = ENV_DIMS[cfg.env]
+    width = max(cfg.hidden_dim, obs, action, cfg.skill_dim)
+    buffer = min(cfg.buffer_size, cfg.total_env_steps) * (2 * obs + action + cfg.skill_dim + 3) * 4
+    networks = 7 * (cfg.hidden_layers * width * width + 2 * width * (obs + cfg.skill_dim)) * 4 * 4
+    return {"buffer_size": buffer, "hidden_dim": networks}
+
+
+def _validate_sizes(cfg: TrainConfig) -> None:
+    if cfg.seed >= SEED_LIMIT:
+        raise ConfigError(f"seed must be < 2**32 = {SEED_LIMIT}; got {cfg.seed}")
+    if cfg.total_env_steps > MAX_ENV_STEPS:
+        raise ConfigError(f"total_env_steps must be <= {MAX_ENV_STEPS:.0e}; got {cfg.total_env_steps}")
+    for name in FIELD_NAMES:
+        value = getattr(cfg, name)
+        if FIELD_TYPES[name] is int and value > MAX_INT:
+            raise ConfigError(f"{name} must be <= 2**53; got {value}")
+    memory = physical_memory()
+    if memory is None:
+        return
+    for name, need in memory_estimate(cfg).items():
+        if need > memory:
+            what = "the replay buffer" if name == "buffer_size" else "the networks and their optimiser state"
+            raise ConfigError(f"{name} = {getattr(cfg, name)}: {what} would need {_human_bytes(need)}, more than "
+                              f"this machine's memory ({_human_bytes(memory)})")
 
 
 def _validate_types(cfg: TrainConfig) -> None:
@@ -358,13 +426,18 @@ def _validate_ranges(cfg: TrainConfig) -> None:
         )
 
 
+def _check_device_name(device: str) -> None:
+    head, _, index = device.partition(":")
+    if device != "cpu" and (head != "cuda" or (index and not index.isdigit())):
+        raise ConfigError(f"device must be cpu, cuda or cuda:N; got {device!r}")
+
+
 def validate_device(device: str) -> None:
     """ConfigError unless ``device`` is cpu, or a CUDA device that exists."""
+    _check_device_name(device)
     if device == "cpu":
         return
-    head, _, index = device.partition(":")
-    if head != "cuda" or (index and not index.isdigit()):
-        raise ConfigError(f"device must be cpu, cuda or cuda:N; got {device!r}")
+    index = device.partition(":")[2]
     import torch  # only for a CUDA request: importing torch costs a second
 
     if not torch.cuda.is_available():

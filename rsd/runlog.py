@@ -74,6 +74,18 @@ def os_reason(error: OSError) -> str:
     return f"{reason} ({where})" if where else reason
 
 
+def check_out_folder(out: str) -> None:
+    """RunDirError when ``out`` cannot hold run folders: it, or a folder above it, is a file."""
+    path = Path(out)
+    for p in [path, *path.parents]:
+        if p.exists():
+            if not p.is_dir():
+                raise RunDirError(f"--out {out!r}: {str(p)!r} is a file, not a folder")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise RunDirError(f"--out {out!r}: {str(p)!r} is not writable")
+            return
+
+
 def run_name(cfg: TrainConfig, now: _dt.datetime) -> str:
     return f"{cfg.env}__{cfg.method}__{cfg.seed}__{now.strftime('%Y%m%d-%H%M%S')}"
 
@@ -157,6 +169,8 @@ class RunDir:
             raise RunDirError(f"{cfg_file}: no 'config' object")
         try:
             cfg = config_mod.from_dict(data["config"])
+            # Checked here, not when a file it names fails to load: the device may be another machine's.
+            config_mod.validate(cfg, device_must_exist=False)
         except config_mod.ConfigError as e:
             raise RunDirError(f"{cfg_file}: {e}") from None
         digest = config_mod.config_hash(cfg)

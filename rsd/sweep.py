@@ -46,6 +46,7 @@ from typing import IO, Any
 
 from rsd import config as config_mod
 from rsd.config import ConfigError, TrainConfig
+from rsd.runlog import check_out_folder
 
 LOG_FILE = "train.log"
 LOCK_DIR = ".sweep-locks"
@@ -66,6 +67,10 @@ def parse_list(text: str, what: str) -> list[str]:
     return items
 
 
+#: The most runs one sweep plans (planning validates and looks up each one; beyond this it is a typo).
+MAX_RUNS = 100_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """Seeds from ``"0-2"`` (inclusive range), ``"0,3,5"`` or a mix such as ``"0-2,7"``, in the order given."""
     seeds: list[int] = []
@@ -77,6 +82,9 @@ def parse_seeds(text: str) -> list[int]:
             raise ConfigError(f"--seeds: {part!r} is neither a seed (0) nor a range (0-2); seeds are >= 0") from None
         if first > last:
             raise ConfigError(f"--seeds: range {part!r} is empty (start > end)")
+        if last - first + 1 + len(seeds) > MAX_RUNS:
+            raise ConfigError(f"--seeds: {text!r} names more than {MAX_RUNS:,} seeds; a sweep plans at most "
+                              f"{MAX_RUNS:,} runs")
         seeds.extend(range(first, last + 1))
     return list(dict.fromkeys(seeds))
 
@@ -138,6 +146,9 @@ def plan_sweep(
     """
     if not envs or not methods or not seeds:
         raise ConfigError("a sweep needs at least one env, one method and one seed")
+    if (total := len(envs) * len(methods) * len(seeds)) > MAX_RUNS:
+        raise ConfigError(f"the sweep would plan {total:,} runs; at most {MAX_RUNS:,} are accepted")
+    check_out_folder(out)  # before planning: a dry run must fail as the real one would
     changes = _override_changes(overrides, steps)
     runs = []
     for env in envs:

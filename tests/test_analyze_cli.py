@@ -129,7 +129,7 @@ def test_broken_runs_are_warned_about_and_the_rest_analysed(runs_dir, capsys):
     (broken / "metrics.parquet").write_bytes(b"not parquet")
     code, out, err = analyze(capsys, runs_dir)
     assert code == 0
-    assert f"rsd: warning: skipped {broken}: metrics.parquet: unreadable" in err
+    assert f"rsd: warning: skipped {broken}: metrics.parquet: corrupt" in err  # fails its checksum
     assert "metra" not in out and "rsd analyze: 3 runs, 1 skipped" in err
 
 

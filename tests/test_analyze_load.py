@@ -7,6 +7,7 @@ import pytest
 
 from rsd import analysis
 from rsd.results import cover_column
+from rsd.runfiles import sidecar, write_parquet_checked
 
 from _analysis_runs import cover_evals, write_config, write_run
 
@@ -81,6 +82,9 @@ def test_broken_and_unfinished_folders_are_skipped_with_the_reason(tmp_path):
     good = write_run(tmp_path, method="rsd", covers={0: 1.0})
     corrupt = write_run(tmp_path, method="metra", covers={0: 1.0})
     (corrupt / "metrics.parquet").write_bytes(b"PAR1 this is not parquet")
+    legacy = write_run(tmp_path, method="metra", seed=4, covers={0: 1.0})  # written before checksums existed
+    sidecar(legacy / "metrics.parquet").unlink()
+    (legacy / "metrics.parquet").write_bytes(b"PAR1 this is not parquet")
     no_config = write_run(tmp_path, method="lsd", covers={0: 1.0})
     (no_config / "config.json").unlink()
     bad_json = write_run(tmp_path, method="diayn", covers={0: 1.0})
@@ -95,25 +99,26 @@ def test_broken_and_unfinished_folders_are_skipped_with_the_reason(tmp_path):
     no_metrics.mkdir()
     write_config(no_metrics, "pointmaze-large", "rsd", 8)
     string_steps = write_run(tmp_path, method="rsd", seed=9, covers={0: 1.0})
-    pl.DataFrame({"epoch": [0], "env_steps": ["lots"]}).write_parquet(string_steps / "metrics.parquet")
+    write_parquet_checked(string_steps / "metrics.parquet", pl.DataFrame({"epoch": [0], "env_steps": ["lots"]}))
 
     runs = analysis.load_runs([tmp_path])
     assert runs.runs["path"].to_list() == [str(good)]
     why = reasons(runs)
-    assert "metrics.parquet: unreadable" in why[str(corrupt)]
+    assert "metrics.parquet: corrupt" in why[str(corrupt)]
+    assert "metrics.parquet: unreadable" in why[str(legacy)]
     assert "no config.json" in why[str(no_config)]
     assert "config.json: unreadable" in why[str(bad_json)]
     assert "config.env is missing" in why[str(no_env)]
     assert "no config.json yet" in why[str(starting)]
     assert "no metrics.parquet yet" in why[str(no_metrics)]
     assert "'env_steps' is not numeric" in why[str(string_steps)]
-    assert len(runs.skipped) == 7
+    assert len(runs.skipped) == 8
 
 
 def test_a_broken_eval_parquet_drops_only_that_file(tmp_path):
     folder = write_run(tmp_path, covers={0: 1.0}, evals=cover_evals({(1, "authors"): [[(0, 0)]]}))
     other = write_run(tmp_path, method="metra", covers={0: 2.0}, evals=cover_evals({(1, "authors"): [[(0, 0)]]}))
-    (folder / "eval.parquet").write_bytes(b"garbage")
+    (folder / "eval.parquet").write_bytes(b"garbage")  # written by hand: no checksum beside it
     runs = analysis.load_runs([tmp_path])
     assert len(runs) == 2  # the metrics of both runs stay
     assert runs.evals["path"].unique().to_list() == [str(other)]

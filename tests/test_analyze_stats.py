@@ -8,6 +8,7 @@ import pytest
 
 from rsd import analysis
 from rsd.results import cover_column
+from rsd.runfiles import write_parquet_checked
 
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 
@@ -120,7 +121,7 @@ def test_new_cover_column_wins_over_the_legacy_one_and_metra_has_its_own(tmp_pat
     folder = write_run(tmp_path, covers={0: 3.0})
     frame = pl.read_parquet(folder / "metrics.parquet").with_columns(
         pl.lit(99.0).alias("eval_cover_coords"), pl.lit(7.0).alias(cover_column("metra")))
-    frame.write_parquet(folder / "metrics.parquet")
+    write_parquet_checked(folder / "metrics.parquet", frame)
     write_run(tmp_path, seed=1, covers={0: 5.0}, column="eval_cover_coords")  # legacy only
     runs = analysis.load_runs([tmp_path])
     assert analysis.final_cover(runs)["mean"].to_list() == [4.0]  # (3 + 5) / 2, not 99

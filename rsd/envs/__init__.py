@@ -42,6 +42,15 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
 
 ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
+#: name → (observation size, action size), as the table above; known without building the env, so that a
+#: configuration's memory can be checked before anything is written (tests/test_env_api.py checks them).
+ENV_DIMS: dict[str, tuple[int, int]] = {
+    "pointmaze-large": (4, 2),
+    "antmaze-medium": (29, 8),
+    "antmaze-large": (29, 8),
+    "ant": (29, 8),
+}
+
 
 def gym_id(name: str) -> str:
     """The Gymnasium id of env ``name`` (e.g. ``antmaze-large`` → ``rsd/AntMazeLarge-v0``)."""
@@ -80,6 +89,7 @@ register_envs()
 
 __all__ = [
     "DEFAULT_MAX_EPISODE_STEPS",
+    "ENV_DIMS",
     "ENV_NAMES",
     "D4RLFrameEnv",
     "MazeGeometry",
