@@ -8,7 +8,7 @@ from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer
 
 __version__ = "0.1.0"
 
-__all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "train"]
+__all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "load", "train"]
 
 
 def train(config, resume_dir=None):  # type: ignore[no-untyped-def]
@@ -20,3 +20,12 @@ def train(config, resume_dir=None):  # type: ignore[no-untyped-def]
     from rsd.trainer import train as _train
 
     return _train(config, resume_dir)
+
+
+def load(run_dir, checkpoint="latest", device=None):  # type: ignore[no-untyped-def]
+    """The trained agent of a run folder (`rsd.agent.Agent`: ``act``, ``represent``, ``sample_skills``,
+    ``goal_skill``, ``config``) at ``checkpoint`` ("latest" or an epoch number), on ``device`` (default: the
+    run's). Imported lazily so that `import rsd` stays light."""
+    from rsd.agent import load as _load
+
+    return _load(run_dir, checkpoint, device)

@@ -18,8 +18,7 @@ import numpy as np
 import polars as pl
 import torch
 
-from rsd.checkpoint import (CheckpointError, checkpoint_epoch, checkpoint_name, latest_valid_checkpoint,
-                            list_checkpoints, load_checkpoint)
+from rsd.agent import load, population_of, sample_population
 from rsd.collect import Collector
 from rsd.config import TrainConfig
 from rsd.evaluate import CoverResult, Rollouts, cover_coords, rollout
@@ -100,28 +99,6 @@ def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalReque
                 outcome.population_rollouts = rollout(collector, agent.act, z, deterministic=False)
     outcome.seconds = time.perf_counter() - t
     return outcome
-
-
-def population_of(generator: Any, skill_dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(ids, means, stds, weights) of RSD's population P_z (empty arrays before the first stage)."""
-    members = generator.population_members()
-    if not members:
-        return np.zeros(0, np.int64), np.zeros((0, skill_dim)), np.zeros((0, skill_dim)), np.zeros(0)
-    ids = np.array([m[0] for m in members], np.int64)
-    means = np.stack([m[2] for m in members]).astype(np.float64)
-    stds = np.stack([m[3] for m in members]).astype(np.float64)
-    weights = np.asarray(generator.population_weights(), np.float64)
-    if len(weights) != len(ids) or not np.isfinite(weights).all() or weights.sum() <= 0:
-        weights = np.full(len(ids), 1.0 / len(ids))  # before the first draw: no weights yet
-    return ids, means, stds, weights
-
-
-def sample_population(means: np.ndarray, stds: np.ndarray, weights: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """n skills from the mixture Σ w_m N(mean_m, std_m²), clamped to [-1, 1] as the authors' sampler does."""
-    rng = np.random.default_rng(seed)
-    member = rng.choice(len(weights), size=n, p=weights / weights.sum())
-    z = means[member] + stds[member] * rng.standard_normal((n, means.shape[1]))
-    return np.clip(z, -1.0, 1.0).astype(np.float32)
 
 
 # ---------------------------------------------------------------- eval.parquet
@@ -215,80 +192,15 @@ def store(run_path: Path, cfg: TrainConfig, outcome: EvalOutcome) -> None:
 # ---------------------------------------------------------------- loading a checkpoint
 
 
-@dataclass
-class LoadedAgent:
-    run: RunDir
-    cfg: TrainConfig
-    checkpoint: Path
-    epoch: int
-    env_steps: int
-    method: Any
-    agent: Any
-    generator: Any
-
-
-def find_checkpoint(run: RunDir, epoch: int | None) -> Path:
-    """Checkpoint ``epoch`` of ``run`` (the newest valid one when None), with a message listing what exists."""
-    available = list_checkpoints(run.path)
-    if epoch is None:
-        found, reasons = latest_valid_checkpoint(run.path, run.config_hash, expected_config=run.config)
-        for reason in reasons:
-            print(reason)
-        if found is None:
-            raise CheckpointError(f"{run.path}: no valid checkpoint"
-                                  + ("" if available else " (the run has not written one yet)"))
-        return found
-    path = run.checkpoints / checkpoint_name(epoch)
-    if not path.is_dir():
-        have = ", ".join(str(checkpoint_epoch(p)) for p in available) or "none"
-        raise CheckpointError(f"{run.path}: no checkpoint at epoch {epoch} (available: {have})")
-    return path
-
-
-def load_agent(run_dir: str | Path, epoch: int | None = None, device: str | None = None) -> LoadedAgent:
-    """The networks (and RSD's generator) of a run's checkpoint, ready to act; the replay buffer is not read."""
-    import dataclasses
-
-    from rsd.envs import make_env
-    from rsd.generator import SkillGenerator
-    from rsd.methods import make_method
-    from rsd.methods.base import effective_skill_dim
-    from rsd.sac import SAC
-    from rsd.trainer import GENERATOR_STREAM, stream_seed  # here: rsd.trainer imports this module
-
-    run = RunDir.open(run_dir)
-    cfg = run.config if device is None else dataclasses.replace(run.config, device=device)
-    path = find_checkpoint(run, epoch)
-    state, _ = load_checkpoint(path, run.config_hash, expected_config=run.config, map_location=cfg.device,
-                               with_replay=False)
-    probe = make_env(cfg.env, seed=0)  # only for the observation and action sizes
-    obs_dim, action_dim = int(probe.observation_space.shape[0]), int(probe.action_space.shape[0])
-    probe.close()
-    skill_dim = effective_skill_dim(cfg)
-    method = make_method(cfg.method, cfg, obs_dim, action_dim, skill_dim, torch.device(cfg.device))
-    agent = SAC(cfg, obs_dim, skill_dim, action_dim, torch.device(cfg.device))
-    try:
-        method.load_state_dict(state["method"])
-        agent.load_state_dict(state["agent"])
-        generator = None
-        if cfg.method == "rsd":
-            generator = SkillGenerator(cfg, skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), cfg.device)
-            generator.load_state_dict(state["generator"])
-    except (KeyError, ValueError, RuntimeError) as e:
-        raise CheckpointError(f"{path}: does not match the run's networks ({type(e).__name__}: {e})") from None
-    return LoadedAgent(run=run, cfg=cfg, checkpoint=path, epoch=int(state["epoch"]),
-                       env_steps=int(state["env_steps"]), method=method, agent=agent, generator=generator)
-
-
 def evaluate_run(run_dir: str | Path, request: EvalRequest, *, epoch: int | None = None,
                  device: str | None = None, pictures: bool = True) -> EvalOutcome:
     """Evaluate one checkpoint of a run, store the rows in its folder and (optionally) draw the pictures."""
-    loaded = load_agent(run_dir, epoch, device)
-    outcome = evaluate_agent(loaded.cfg, loaded.method, loaded.agent, request, epoch=loaded.epoch,
-                             env_steps=loaded.env_steps, generator=loaded.generator)
-    store(loaded.run.path, loaded.cfg, outcome)
+    agent = load(run_dir, "latest" if epoch is None else epoch, device)
+    outcome = evaluate_agent(agent.config, agent.method, agent.sac, request, epoch=agent.epoch,
+                             env_steps=agent.env_steps, generator=agent.generator)
+    store(agent.run_dir, agent.config, outcome)
     if pictures:
         from rsd.pictures import draw_evaluation
 
-        draw_evaluation(loaded.run.path, loaded.cfg, loaded.method, outcome)
+        draw_evaluation(agent.run_dir, agent.config, agent.method, outcome)
     return outcome

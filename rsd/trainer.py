@@ -42,20 +42,10 @@ from rsd.envs import make_env
 from rsd.eval_run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
 from rsd.eval_run import store as store_evaluation
 from rsd.results import DISCARDED_DIR, EVAL_FILE, METRICS_FILE, PICTURES_DIR, POPULATION_FILE
-from rsd.generator import SkillGenerator
-from rsd.methods import make_method
+from rsd.agent import build_agent
 from rsd.runfiles import remove_stale_temporaries
 from rsd.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
-from rsd.sac import SAC
-
-#: Seed offsets of the independent random streams, so that no stream's use shifts another's.
-ENV_STREAM, GENERATOR_STREAM, BUFFER_STREAM, PRIOR_STREAM, REGRET_S0_STREAM, EVAL_STREAM = 0, 1, 2, 3, 4, 5
-
-
-def stream_seed(seed: int, stream: int) -> int:
-    """A 32-bit seed for stream `stream` of run seed `seed`; runs with nearby seeds share no stream."""
-    return int(np.random.SeedSequence([seed, stream]).generate_state(1)[0])
-
+from rsd.seeds import BUFFER_STREAM, ENV_STREAM, EVAL_STREAM, PRIOR_STREAM, REGRET_S0_STREAM, stream_seed
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
@@ -97,10 +87,7 @@ class Trainer:
                                         max_episode_steps=cfg.max_path_length, device=self.device)
         obs_dim, action_dim = self.collector.obs_dim, self.collector.action_dim
         self.skill_dim = cfg.skill_dim
-        self.method = make_method(cfg.method, cfg, obs_dim, action_dim, self.skill_dim, self.device)
-        self.agent = SAC(cfg, obs_dim, self.skill_dim, action_dim, self.device)
-        self.generator = (SkillGenerator(cfg, self.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), self.device)
-                          if cfg.method == "rsd" else None)
+        self.method, self.agent, self.generator = build_agent(cfg, obs_dim, action_dim, self.device)
         self.buffer = TransitionBuffer(cfg.buffer_size, obs_dim, action_dim, self.skill_dim,
                                        seed=stream_seed(cfg.seed, BUFFER_STREAM))
         self.prior_rng = np.random.default_rng(stream_seed(cfg.seed, PRIOR_STREAM))

@@ -69,6 +69,25 @@ def goal_states(s0: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
     return s_g
 
 
+def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tensor,
+                rng: np.random.Generator) -> torch.Tensor:
+    """The skill of ``variant`` (the table above) that steers from ``obs`` [B, obs] towards ``goals`` [B, 2]."""
+    s_g = goal_states(obs, goals)
+    if variant in ("rsd", "diayn"):
+        return method.represent(s_g).float()  # RSD: ψ(φ(s_g)); DIAYN: the mean of q(z | s_g)
+    if variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
+        return _normalize(method.represent(s_g).float() - method.represent(obs).float())
+    if variant == "dads":
+        b, d = obs.shape[0], method.skill_dim
+        cand = torch.as_tensor(rng.standard_normal((DADS_CANDIDATES, d)).astype(np.float32), device=obs.device)
+        rows = obs.repeat_interleave(DADS_CANDIDATES, dim=0)
+        step = method.skill_dynamics_mean(rows, cand.repeat(b, 1)).float()[:, :2].view(b, DADS_CANDIDATES, 2)
+        direction = _normalize(goals.to(obs.dtype) - obs[:, :2])
+        cosine = (_normalize(step) * direction[:, None, :]).sum(-1)
+        return cand[cosine.argmax(dim=1)]
+    raise ValueError(f"unknown zero-shot variant {variant!r}")
+
+
 class GoalPolicy:
     """A `rsd.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
 
@@ -88,26 +107,9 @@ class GoalPolicy:
         self.skills = self.phi_goal = None
 
     def _first_skills(self, s0: torch.Tensor) -> torch.Tensor:
-        s_g = goal_states(s0, self.goals)
-        v = self.variant
-        if v in ("rsd", "diayn"):
-            return self.method.represent(s_g).float()  # RSD: ψ(φ(s_g)); DIAYN: the mean of q(z | s_g)
-        if v in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
-            self.phi_goal = self.method.represent(s_g).float()
-            return _normalize(self.phi_goal - self.method.represent(s0).float())
-        if v == "dads":
-            return self._dads_skills(s0)
-        raise ValueError(f"unknown zero-shot variant {v!r}")
-
-    def _dads_skills(self, s0: torch.Tensor) -> torch.Tensor:
-        b, d = s0.shape[0], self.method.skill_dim
-        cand = torch.as_tensor(self.rng.standard_normal((DADS_CANDIDATES, d)).astype(np.float32),
-                               device=s0.device)
-        obs = s0.repeat_interleave(DADS_CANDIDATES, dim=0)
-        step = self.method.skill_dynamics_mean(obs, cand.repeat(b, 1)).float()[:, :2].view(b, DADS_CANDIDATES, 2)
-        direction = _normalize(self.goals - s0[:, :2])
-        cosine = (_normalize(step) * direction[:, None, :]).sum(-1)
-        return cand[cosine.argmax(dim=1)]
+        if self.variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
+            self.phi_goal = self.method.represent(goal_states(s0, self.goals)).float()
+        return goal_skills(self.method, self.variant, s0, self.goals, self.rng)
 
     def __call__(self, obs: torch.Tensor, skills: torch.Tensor, deterministic: bool) -> torch.Tensor:
         if self.skills is None:

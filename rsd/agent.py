@@ -1,0 +1,213 @@
+"""A trained agent, from one builder: the networks a run trains and the object a user acts with.
+
+    agent = rsd.load("runs/pointmaze-large__rsd__0__20260101-120000")   # newest valid checkpoint
+    z = agent.sample_skills(1, seed=0)[0]                               # a skill from P_z (RSD) or the prior
+    action = agent.act(obs, z)                                          # numpy in, numpy out
+
+:func:`build_agent` makes the method (its representation and dual), the SAC agent and, for RSD, the skill
+generator for a configuration; the trainer and :func:`load` both call it, so a checkpoint always meets the
+networks it was written from. :func:`load` reads only a checkpoint's ``state.pt`` (never its replay buffer).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rsd.checkpoint import (
+    CheckpointError,
+    checkpoint_epoch,
+    checkpoint_name,
+    latest_valid_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+)
+from rsd.config import TrainConfig
+from rsd.runlog import RunDir
+from rsd.seeds import GENERATOR_STREAM, stream_seed
+
+
+def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.device | str) -> tuple[Any, Any, Any]:
+    """(method, SAC agent, skill generator or None) for a resolved ``cfg``, initialised from torch's RNG.
+
+    Built in this order (the method's networks, then SAC's, then the generator), which fixes what each
+    draws from torch's RNG: a run's initial weights depend on it.
+    """
+    from rsd.generator import SkillGenerator
+    from rsd.methods import make_method
+    from rsd.sac import SAC
+
+    device = torch.device(device)
+    method = make_method(cfg.method, cfg, obs_dim, action_dim, cfg.skill_dim, device)
+    sac = SAC(cfg, obs_dim, cfg.skill_dim, action_dim, device)
+    generator = (SkillGenerator(cfg, cfg.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), device)
+                 if cfg.method == "rsd" else None)
+    return method, sac, generator
+
+
+def population_of(generator: Any, skill_dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ids, means, stds, weights) of RSD's population P_z (empty arrays before the first stage)."""
+    members = generator.population_members()
+    if not members:
+        return np.zeros(0, np.int64), np.zeros((0, skill_dim)), np.zeros((0, skill_dim)), np.zeros(0)
+    ids = np.array([m[0] for m in members], np.int64)
+    means = np.stack([m[2] for m in members]).astype(np.float64)
+    stds = np.stack([m[3] for m in members]).astype(np.float64)
+    weights = np.asarray(generator.population_weights(), np.float64)
+    if len(weights) != len(ids) or not np.isfinite(weights).all() or weights.sum() <= 0:
+        weights = np.full(len(ids), 1.0 / len(ids))  # before the first draw: no weights yet
+    return ids, means, stds, weights
+
+
+def sample_population(means: np.ndarray, stds: np.ndarray, weights: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """n skills from the mixture Σ w_m N(mean_m, std_m²), clamped to [-1, 1] as the authors' sampler does."""
+    rng = np.random.default_rng(seed)
+    member = rng.choice(len(weights), size=n, p=weights / weights.sum())
+    z = means[member] + stds[member] * rng.standard_normal((n, means.shape[1]))
+    return np.clip(z, -1.0, 1.0).astype(np.float32)
+
+
+def find_checkpoint(run: RunDir, epoch: int | None) -> Path:
+    """Checkpoint ``epoch`` of ``run`` (the newest valid one when None), with a message listing what exists."""
+    available = list_checkpoints(run.path)
+    if epoch is None:
+        found, reasons = latest_valid_checkpoint(run.path, run.config_hash, expected_config=run.config)
+        for reason in reasons:
+            print(reason)
+        if found is None:
+            raise CheckpointError(f"{run.path}: no valid checkpoint"
+                                  + ("" if available else " (the run has not written one yet)"))
+        return found
+    path = run.checkpoints / checkpoint_name(epoch)
+    if not path.is_dir():
+        have = ", ".join(str(checkpoint_epoch(p)) for p in available) or "none"
+        raise CheckpointError(f"{run.path}: no checkpoint at epoch {epoch} (available: {have})")
+    return path
+
+
+class Agent:
+    """A trained skill policy with its representation: what :func:`load` returns.
+
+    Observations and skills are numpy arrays (or anything ``np.asarray`` takes), one row or a batch; results are
+    float32 numpy arrays of the same leading shape. Bad shapes raise ValueError saying what was expected.
+    """
+
+    def __init__(self, run: RunDir, cfg: TrainConfig, checkpoint: Path, state: dict[str, Any],
+                 obs_dim: int, action_dim: int) -> None:
+        self.run_dir = run.path
+        #: the run's configuration (`rsd.config.TrainConfig`)
+        self.config = cfg
+        self.checkpoint = checkpoint
+        self.epoch = int(state["epoch"])
+        self.env_steps = int(state["env_steps"])
+        self.obs_dim, self.action_dim, self.skill_dim = obs_dim, action_dim, cfg.skill_dim
+        self.device = torch.device(cfg.device)
+        self.method, self.sac, self.generator = build_agent(cfg, obs_dim, action_dim, self.device)
+        try:
+            self.method.load_state_dict(state["method"])
+            self.sac.load_state_dict(state["agent"])
+            if self.generator is not None:
+                self.generator.load_state_dict(state["generator"])
+        except (KeyError, ValueError, RuntimeError) as e:
+            raise CheckpointError(f"{checkpoint}: does not match the run's networks ({type(e).__name__}: {e})") from None
+
+    def __repr__(self) -> str:
+        return (f"Agent({self.config.method} on {self.config.env}, epoch {self.epoch}, {self.env_steps:,} env steps, "
+                f"skill_dim {self.skill_dim}, from {str(self.checkpoint)!r})")
+
+    # ---------------------------------------------------------------- input checks
+    def _rows(self, x: Any, width: int, name: str) -> tuple[torch.Tensor, bool]:
+        """``x`` as a float32 [N, width] tensor and whether it was a single row."""
+        try:
+            a = np.asarray(x, dtype=np.float32)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{name} must be a float array of shape [{width}] or [N, {width}]: {e}") from None
+        if a.ndim not in (1, 2) or a.shape[-1] != width:
+            raise ValueError(f"{name} must have shape [{width}] or [N, {width}]; got {list(a.shape)}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} must be finite")
+        return torch.as_tensor(a.reshape(-1, width), device=self.device), a.ndim == 1
+
+    def _pair(self, obs: Any, skill: Any, width: int, name: str) -> tuple[torch.Tensor, torch.Tensor, bool]:
+        o, single_o = self._rows(obs, self.obs_dim, "obs")
+        z, single_z = self._rows(skill, width, name)
+        if len(z) == 1 and len(o) > 1:
+            z = z.expand(len(o), -1)
+        elif len(o) == 1 and len(z) > 1:
+            o = o.expand(len(z), -1)
+        elif len(o) != len(z):
+            raise ValueError(f"obs has {len(o)} rows but {name} has {len(z)}; give one {name} or one per row")
+        return o, z, single_o and single_z
+
+    @staticmethod
+    def _out(t: torch.Tensor, single: bool) -> np.ndarray:
+        a = t.detach().float().cpu().numpy()
+        return a[0] if single else a
+
+    # ---------------------------------------------------------------- the API
+    @torch.no_grad()
+    def act(self, obs: Any, skill: Any, deterministic: bool = True) -> np.ndarray:
+        """Actions in [-1, 1] for ``obs`` [obs_dim] or [N, obs_dim] under ``skill`` [skill_dim] (one for all rows)
+        or [N, skill_dim]; ``deterministic`` takes the policy's mean action, else a sample."""
+        o, z, single = self._pair(obs, skill, self.skill_dim, "skill")
+        return self._out(self.sac.act(o, z, deterministic), single)
+
+    @torch.no_grad()
+    def represent(self, obs: Any) -> np.ndarray:
+        """The learned representation of ``obs``: ψ(φ(s)) for RSD, φ(s) for METRA / LSD, q(z|s)'s mean for DIAYN."""
+        o, single = self._rows(obs, self.obs_dim, "obs")
+        return self._out(self.method.represent(o), single)
+
+    def sample_skills(self, n: int, seed: int = 0) -> np.ndarray:
+        """``n`` skills [n, skill_dim]: from RSD's population P_z (its prior before the first stage), from the
+        method's prior for the baselines. The same seed gives the same skills."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be a positive int; got {n!r}")
+        if self.generator is not None:
+            _, means, stds, weights = population_of(self.generator, self.skill_dim)
+            if len(weights):
+                return sample_population(means, stds, weights, int(n), seed)
+        return self.method.prior_skills(int(n), np.random.default_rng(seed))
+
+    @torch.no_grad()
+    def goal_skill(self, obs: Any, goal_xy: Any, variant: str | None = None) -> np.ndarray:
+        """The zero-shot skill that steers from ``obs`` towards ``goal_xy`` (D4RL-frame x, y), as the paper's
+        Table 1 evaluation chooses it (docs/evaluation.md). ``variant`` defaults to the method's first:
+        ``rsd`` ψ(φ(s_g)); ``metra-d`` / ``lsd-d`` normalize(φ(s_g) − φ(s)), meant to be recomputed every step
+        (call it again with the current ``obs``; ``-f`` is the same computed once at the start); ``diayn``
+        q(z | s_g); ``dads`` the best of 1,000 candidates for the goal direction."""
+        from rsd.zeroshot import goal_skills, variants_for
+
+        variants = variants_for(self.config.method)
+        variant = variant or variants[0]
+        if variant not in variants:
+            raise ValueError(f"variant must be one of {', '.join(variants)} for {self.config.method}; got {variant!r}")
+        o, g, single = self._pair(obs, goal_xy, 2, "goal_xy")
+        return self._out(goal_skills(self.method, variant, o, g, np.random.default_rng(0)), single)
+
+
+def load(run_dir: str | os.PathLike[str], checkpoint: str | int = "latest", device: str | None = None) -> Agent:
+    """The agent of ``run_dir`` at ``checkpoint`` ("latest": the newest valid one, or an epoch number), on
+    ``device`` (default: the run's; ``"cpu"`` to act on a machine without its GPU)."""
+    from rsd.config import validate_device
+    from rsd.envs import ENV_DIMS
+
+    if checkpoint == "latest":
+        epoch = None
+    elif isinstance(checkpoint, (int, np.integer)) and not isinstance(checkpoint, bool) and checkpoint >= 0:
+        epoch = int(checkpoint)
+    else:
+        raise ValueError(f"checkpoint must be 'latest' or an epoch number >= 0; got {checkpoint!r}")
+    run = RunDir.open(run_dir)
+    cfg = run.config if device is None else dataclasses.replace(run.config, device=device)
+    validate_device(cfg.device)
+    path = find_checkpoint(run, epoch)
+    state, _ = load_checkpoint(path, run.config_hash, expected_config=run.config, map_location=cfg.device,
+                               with_replay=False)
+    obs_dim, action_dim = ENV_DIMS[cfg.env]
+    return Agent(run, cfg, path, state, obs_dim, action_dim)
