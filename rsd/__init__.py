@@ -4,7 +4,15 @@ The compiled core lives in :mod:`rsd._core` (replay buffer, seen-state KD-tree, 
 coverage grid); environments, networks, training and analysis are Python.
 """
 
-from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer
+import os as _os
+
+# Offscreen rendering (render_mode="rgb_array", `rsd video`) on a machine without a display: MuJoCo's EGL
+# backend (Debian: libegl1 + libgl1-mesa-dri, which `make setup` installs where missing). MuJoCo reads
+# MUJOCO_GL when it is first imported, so this must run before it; a user's own MUJOCO_GL (osmesa, glfw) wins.
+if "MUJOCO_GL" not in _os.environ and not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ["MUJOCO_GL"] = "egl"
+
+from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer  # noqa: E402
 
 __version__ = "0.1.0"
 

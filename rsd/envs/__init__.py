@@ -72,17 +72,23 @@ def register_envs() -> None:
                                max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
 
 
-def make_env(name: str, seed: int | None = None,
-             max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS) -> gymnasium.Env[Any, Any]:
+def make_env(name: str, seed: int | None = None, max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS,
+             render_mode: str | None = None, **render_size: int) -> gymnasium.Env[Any, Any]:
     """Build env ``name`` (one of :data:`ENV_NAMES`), truncated after ``max_episode_steps`` steps.
 
     ``seed`` seeds the env's reset noise; later ``reset()`` calls continue that stream. The result is the
-    usual ``gymnasium.make`` stack; ``env.unwrapped`` is the :class:`D4RLFrameEnv`.
+    usual ``gymnasium.make`` stack; ``env.unwrapped`` is the :class:`D4RLFrameEnv`. ``render_mode`` is
+    ``"rgb_array"`` (frames from ``env.render()``; ``width=`` / ``height=`` in pixels, default 480) or
+    ``"human"`` (a window; needs a display).
     """
     gid = gym_id(name)
     if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
-    return gymnasium.make(gid, max_episode_steps=max_episode_steps, seed=seed)
+    unknown = set(render_size) - {"width", "height"}
+    if unknown:
+        raise TypeError(f"make_env got unexpected keyword arguments {sorted(unknown)}")
+    return gymnasium.make(gid, max_episode_steps=max_episode_steps, seed=seed, render_mode=render_mode,
+                          **render_size)
 
 
 register_envs()

@@ -25,6 +25,16 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+RENDER_MODES = ("rgb_array", "human")
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def available_render_modes() -> list[str]:
+    """The render modes this machine can serve: ``human`` only where a display exists."""
+    return [m for m in RENDER_MODES if m != "human" or has_display()]
 
 
 def import_gymnasium_robotics_quietly() -> None:
@@ -47,7 +57,7 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     seeded by ``seed=`` at construction or by ``reset(seed=...)``), never from numpy's global state.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium's own declaration
+    metadata: dict[str, Any] = {"render_modes": available_render_modes()}  # noqa: RUF012 - gymnasium's own declaration
 
     #: Our env name (`rsd.envs.ENV_NAMES`).
     name: str
@@ -56,8 +66,20 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     #: |qvel| is clipped to this before every step (PointMaze), or None.
     qvel_limit: float | None = None
 
+    #: True: the camera looks down on the whole floor (the mazes); False: it follows the body (open floor).
+    fixed_camera = True
+
     def __init__(self, inner: MujocoEnv, obs_dim: int, action_dim: int, xy_offset: FloatArray,
-                 seed: int | None) -> None:
+                 seed: int | None, render_mode: str | None = None, width: int = 480, height: int = 480) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {', '.join(RENDER_MODES)} or None; got {render_mode!r}")
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= 4096:
+                raise ValueError(f"{name} must be an int in [16, 4096]; got {v!r}")
+        self.render_mode = render_mode
+        self.width, self.height = width, height
+        self._renderer: Any = None
+        self._viewer: Any = None
         self.inner = inner
         self.model: mujoco.MjModel = inner.model
         self.data: mujoco.MjData = inner.data
@@ -66,7 +88,7 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.xy_offset = np.asarray(xy_offset, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(action_dim,), dtype=np.float32)
-        self.metadata = {"render_modes": [], "render_fps": int(np.round(1.0 / self.dt))}
+        self.metadata = {"render_modes": available_render_modes(), "render_fps": int(np.round(1.0 / self.dt))}
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         self._closed = False
@@ -130,9 +152,58 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _info(self) -> dict[str, Any]:
         return {"xy": self.xy(self.data.qpos)}
 
+    # ---- rendering ------------------------------------------------------------------------------------------
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """An RGB frame [height, width, 3] (``rgb_array``), or the frame shown in a window (``human``).
+
+        Offscreen rendering uses MuJoCo's EGL backend when no display is set (``rsd/__init__.py`` picks it).
+        """
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
+            return None
+        if self.render_mode == "human":
+            return self._render_human()
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        self._renderer.update_scene(self.data, camera=self._camera())
+        return self._renderer.render()
+
+    def _camera(self) -> mujoco.MjvCamera:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.elevation, cam.azimuth = -90.0, 90.0
+        if self.fixed_camera:
+            # The whole floor from above: the model's bounding box centre, at a distance that fits its extent.
+            cam.lookat[:] = self.model.stat.center
+            cam.lookat[2] = 0.0
+            cam.distance = 1.3 * float(self.model.stat.extent)
+        else:
+            cam.lookat[:] = [self.data.qpos[0], self.data.qpos[1], 0.0]
+            cam.distance = 8.0
+        return cam
+
+    def _render_human(self) -> None:
+        if not has_display():
+            raise gymnasium.error.DependencyNotInstalled(
+                "render_mode='human' needs a display (none is set); use render_mode='rgb_array' and "
+                "`rsd video` to record frames on a machine without one")
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+        self._viewer.sync()
+        return None
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            if self._renderer is not None:
+                self._renderer.close()
+                self._renderer = None
+            if self._viewer is not None:
+                self._viewer.close()
+                self._viewer = None
             self.inner.close()
 
 

@@ -20,12 +20,17 @@ class AntEnv(D4RLFrameEnv):
 
     name = "ant"
 
-    def __init__(self, seed: int | None = None) -> None:
+    #: the floor is open: the camera follows the ant
+    fixed_camera = False
+
+    def __init__(self, seed: int | None = None, render_mode: str | None = None, width: int = 480,
+                 height: int = 480) -> None:
         from gymnasium.envs.mujoco.ant_v5 import AntEnv as GymAnt
 
         self.ant = GymAnt(include_cfrc_ext_in_observation=False, exclude_current_positions_from_observation=False,
                           terminate_when_unhealthy=False)
-        super().__init__(self.ant, obs_dim=29, action_dim=8, xy_offset=np.zeros(2), seed=seed)
+        super().__init__(self.ant, obs_dim=29, action_dim=8, xy_offset=np.zeros(2), seed=seed,
+                         render_mode=render_mode, width=width, height=height)
 
     def controls(self, actions: FloatArray) -> FloatArray:
         return np.clip(actions, -1.0, 1.0)

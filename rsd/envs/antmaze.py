@@ -105,7 +105,8 @@ def ant_initial_state(rng: np.random.Generator, qpos0: FloatArray, nv: int) -> t
 class AntMazeEnv(D4RLFrameEnv):
     """D4RL antmaze-{medium,large}-diverse in its own frame, on Gymnasium-Robotics' AntMaze with D4RL's ant."""
 
-    def __init__(self, maze: str = "large", seed: int | None = None) -> None:
+    def __init__(self, maze: str = "large", seed: int | None = None, render_mode: str | None = None,
+                 width: int = 480, height: int = 480) -> None:
         import_gymnasium_robotics_quietly()
         from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv as GymAntMaze
 
@@ -127,7 +128,8 @@ class AntMazeEnv(D4RLFrameEnv):
         # Place Gymnasium-Robotics' goal marker in D4RL's 'g' cell once; it has no physical effect.
         self.maze.reset(seed=0, options={"reset_cell": np.array(start), "goal_cell": np.array(goal)})
         offset = self.geometry.start_xy - self.maze.maze.cell_rowcol_to_xy(np.array(start))
-        super().__init__(self.maze.ant_env, obs_dim=29, action_dim=8, xy_offset=offset, seed=seed)
+        super().__init__(self.maze.ant_env, obs_dim=29, action_dim=8, xy_offset=offset, seed=seed,
+                         render_mode=render_mode, width=width, height=height)
 
     def controls(self, actions: FloatArray) -> FloatArray:
         return D4RL_CTRL_LIMIT * np.clip(actions, -1.0, 1.0)

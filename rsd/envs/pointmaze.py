@@ -39,7 +39,8 @@ class PointMazeEnv(D4RLFrameEnv):
     name = "pointmaze-large"
     qvel_limit = QVEL_LIMIT
 
-    def __init__(self, seed: int | None = None) -> None:
+    def __init__(self, seed: int | None = None, render_mode: str | None = None, width: int = 480,
+                 height: int = 480) -> None:
         import_gymnasium_robotics_quietly()
         from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv as GymPointMaze
 
@@ -51,7 +52,8 @@ class PointMazeEnv(D4RLFrameEnv):
         # Place Gymnasium-Robotics' goal marker in D4RL's 'g' cell once; it has no physical effect.
         self.maze.reset(seed=0, options={"reset_cell": np.array(start), "goal_cell": np.array(goal)})
         offset = self.geometry.start_xy - self.maze.maze.cell_rowcol_to_xy(np.array(start))
-        super().__init__(self.maze.point_env, obs_dim=4, action_dim=2, xy_offset=offset, seed=seed)
+        super().__init__(self.maze.point_env, obs_dim=4, action_dim=2, xy_offset=offset, seed=seed,
+                         render_mode=render_mode, width=width, height=height)
 
     def controls(self, actions: FloatArray) -> FloatArray:
         return np.clip(actions, -1.0, 1.0)
