@@ -11,6 +11,7 @@ PYTHON ?= python3
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 DEPS_STAMP := $(VENV)/.rsd-deps-stamp
+GL_STAMP := $(VENV)/.rsd-gl-stamp
 
 .PHONY: setup build run test test-rust test-python stubtest lint bench bench-rust bench-python clean
 
@@ -24,7 +25,19 @@ $(DEPS_STAMP): pyproject.toml | $(PY)
 	$(PIP) install --quiet -e '.[test,bench,ray]'
 	touch $(DEPS_STAMP)
 
-setup: $(DEPS_STAMP) build
+# Offscreen rendering (render_mode="rgb_array", `rsd video`) uses MuJoCo's EGL backend with Mesa, which needs no
+# display and no GPU. Where Mesa's EGL is missing, Debian and Ubuntu get it from apt (as root, or through sudo);
+# elsewhere install libEGL yourself or set MUJOCO_GL=osmesa.
+$(GL_STAMP): | $(PY)
+	@if ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so.0'; then :; \
+	elif command -v apt-get >/dev/null 2>&1; then \
+	  sudo=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  echo "installing Mesa's EGL for offscreen rendering (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"; \
+	  $$sudo apt-get update -qq && $$sudo apt-get install -y -qq --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri; \
+	else echo "warning: Mesa's EGL (libEGL_mesa.so.0) not found: offscreen rendering needs it, or MUJOCO_GL=osmesa"; fi
+	touch $(GL_STAMP)
+
+setup: $(DEPS_STAMP) $(GL_STAMP) build
 
 # Rebuild the extension rsd._core in release mode into the venv (incremental, fast when unchanged).
 build: $(DEPS_STAMP)

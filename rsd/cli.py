@@ -7,6 +7,7 @@
     rsd eval         evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures (rsd.evaluate)
     rsd analyze      tables and curves over many run folders (rsd.analysis; polars, no torch)
     rsd sweep        many runs: envs × methods × seeds, locally or through Ray (rsd.sweep)
+    rsd video        a grid of skill rollouts of a trained agent as MP4 or GIF (rsd.video)
 
 Bad arguments or settings print a message on stderr and exit with code 2 before anything is written.
 """
@@ -32,6 +33,7 @@ COMMAND_MODULES = {
     "eval": "rsd.cli_eval",
     "analyze": "rsd.cli_analyze",
     "sweep": "rsd.cli_sweep",
+    "video": "rsd.cli_video",
 }
 
 TRAIN_EXAMPLES = """\

@@ -1,0 +1,99 @@
+"""Videos of skills: a grid of rollouts of a trained agent, one tile per skill, labelled with the skill.
+
+    rsd video runs/pointmaze-large__rsd__0__20260101-120000 --skills 9 --out skills.mp4
+
+This is how skill-discovery papers show what the skills do. Each tile is one episode from the env's reset
+under one fixed skill (drawn as ``Agent.sample_skills``: RSD's population P_z, the prior for the baselines),
+rendered offscreen (``render_mode="rgb_array"``). The file is written by imageio: MP4 through the ffmpeg
+binary that imageio-ffmpeg ships, GIF through Pillow; it is written to a temporary file and renamed into
+place, so an interrupted recording never leaves a half-written video.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def tile_grid(frames: list[np.ndarray], columns: int) -> np.ndarray:
+    """One image of ``frames`` (equal [H, W, 3] tiles) in rows of ``columns``; missing tiles are black."""
+    h, w, c = frames[0].shape
+    rows = math.ceil(len(frames) / columns)
+    grid = np.zeros((rows * h, columns * w, c), np.uint8)
+    for i, f in enumerate(frames):
+        r, k = divmod(i, columns)
+        grid[r * h:(r + 1) * h, k * w:(k + 1) * w] = f
+    return grid
+
+
+def label(frame: np.ndarray, text: str) -> np.ndarray:
+    """``frame`` with ``text`` in its top-left corner (white on a dark band)."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    box = draw.textbbox((3, 2), text)
+    draw.rectangle((0, 0, box[2] + 3, box[3] + 2), fill=(0, 0, 0))
+    draw.text((3, 2), text, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
+def skill_text(z: np.ndarray) -> str:
+    return "z=(" + ", ".join(f"{v:+.2f}" for v in z[:4]) + (", …)" if len(z) > 4 else ")")
+
+
+def record_skills(agent: Any, out: str | os.PathLike[str], *, skills: int = 9, steps: int | None = None,
+                  deterministic: bool = False, seed: int = 0, size: int = 160, fps: int | None = None,
+                  every: int = 1, progress: bool = True) -> Path:
+    """Write a grid video of ``skills`` rollouts of ``agent`` (an `rsd.agent.Agent`) to ``out``; returns it.
+
+    ``steps`` defaults to the run's episode length; ``every`` keeps every n-th frame (shorter files); ``size``
+    is each tile's side in pixels; ``fps`` defaults to 30.
+    """
+    import imageio.v2 as imageio
+    from tqdm import tqdm
+
+    from rsd.envs import make_env
+
+    out = Path(out)
+    if out.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(f"--out must end in {' or '.join(VIDEO_SUFFIXES)}; got {str(out)!r}")
+    if out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a folder; give a file name such as skills.mp4")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out {str(out)!r}: the folder {str(out.parent)!r} does not exist")
+    for name, v, low in (("skills", skills, 1), ("steps", steps or 1, 1), ("size", size, 16), ("every", every, 1),
+                         ("fps", fps or 1, 1)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise ValueError(f"{name} must be an int >= {low}; got {v!r}")
+    if skills > 64:
+        raise ValueError(f"skills must be at most 64 (one tile each); got {skills}")
+    steps = steps or agent.config.max_path_length
+    z = agent.sample_skills(skills, seed=seed)
+    envs = [make_env(agent.config.env, seed=seed + i, max_episode_steps=steps, render_mode="rgb_array",
+                     width=size, height=size) for i in range(skills)]
+    columns = math.ceil(math.sqrt(skills))
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp{out.suffix}")
+    try:
+        obs = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])
+        texts = [skill_text(zi) for zi in z]
+        with imageio.get_writer(tmp, fps=fps or 30, **({"macro_block_size": 1} if out.suffix == ".mp4" else {})) as w:
+            for t in tqdm(range(steps + 1), desc="recording", unit="step", disable=not progress):
+                if t % every == 0 or t == steps:
+                    w.append_data(tile_grid([label(env.render(), s) for env, s in zip(envs, texts)], columns))
+                if t == steps:
+                    break
+                actions = agent.act(obs, z, deterministic=deterministic)
+                obs = np.stack([env.step(a)[0] for env, a in zip(envs, actions)])
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+        for env in envs:
+            env.close()
+    return out
