@@ -14,7 +14,7 @@ if "MUJOCO_GL" not in _os.environ and not (_os.environ.get("DISPLAY") or _os.env
 
 from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer  # noqa: E402
 
-__version__ = "0.1.0"
+from rsd._version import __version__  # noqa: E402
 
 __all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "load", "train"]
 

@@ -68,9 +68,9 @@ def _file_entry(path: Path) -> dict[str, Any]:
 def _versions() -> tuple[str, str]:
     import torch
 
-    import rsd
+    from rsd import _version
 
-    return rsd.__version__, str(torch.__version__)
+    return _version.__version__, str(torch.__version__)
 
 
 def _run_config(run_dir: Path) -> dict[str, Any] | None:
@@ -241,7 +241,7 @@ def verify_checkpoint(
 
     ``files`` are the files whose presence, size and hash are checked (evaluation reads only the state).
     """
-    import rsd
+    from rsd import _version
 
     path = Path(path)
     manifest = read_manifest(path)
@@ -250,9 +250,9 @@ def verify_checkpoint(
         raise CheckpointError(f"{path / MANIFEST_FILE}: says epoch {manifest.get('epoch')!r} but the folder is {path.name}")
     if manifest.get("config_hash") != config_hash:
         raise CheckpointError(_hash_mismatch(path, manifest, config_hash, expected_config))
-    if manifest.get("rsd_version") != rsd.__version__ and not allow_version_mismatch:
+    if manifest.get("rsd_version") != _version.__version__ and not allow_version_mismatch:
         raise CheckpointError(
-            f"{path / MANIFEST_FILE}: written by rsd {manifest.get('rsd_version')}, this is rsd {rsd.__version__}"
+            f"{path / MANIFEST_FILE}: written by rsd {manifest.get('rsd_version')}, this is rsd {_version.__version__}"
         )
     for name in files:
         file = path / name

@@ -252,10 +252,10 @@ def main(argv: list[str] | None = None) -> int:
 
             return smoke_mod.run(seed=args.seed)
         if args.command == "version":
-            import rsd
             from rsd import _core
+            from rsd._version import __version__
 
-            print(f"rsd {rsd.__version__} (core {_core.__version__})")
+            print(f"rsd {__version__} (core {_core.__version__})")
             return 0
         if args.command == "train":
             return cmd_train(args)

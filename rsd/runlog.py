@@ -93,9 +93,9 @@ def run_name(cfg: TrainConfig, now: _dt.datetime) -> str:
 def _versions() -> dict[str, str]:
     import torch
 
-    import rsd
+    from rsd._version import __version__
 
-    return {"rsd_version": rsd.__version__, "torch_version": str(torch.__version__)}
+    return {"rsd_version": __version__, "torch_version": str(torch.__version__)}
 
 
 class RunDir:

@@ -146,7 +146,7 @@ def test_config_mismatch_names_the_fields(run, replay):
 
 def test_version_mismatch_is_refused(run, replay, monkeypatch):
     path = ck.save_checkpoint(run.path, 1, torch_state(), replay, run.config_hash)
-    monkeypatch.setattr(rsd, "__version__", "9.9.9")
+    monkeypatch.setattr(rsd._version, "__version__", "9.9.9")
     with pytest.raises(CheckpointError, match="written by rsd 0.1.0, this is rsd 9.9.9"):
         ck.load_checkpoint(path, run.config_hash)
     ck.load_checkpoint(path, run.config_hash, allow_version_mismatch=True)
