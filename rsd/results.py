@@ -20,7 +20,9 @@ metrics.parquet columns used by analysis
     protocol; null on epochs without evaluation), eval_fd_{variant} / eval_ar_{variant} (zero-shot FD and
     AR when the periodic evaluation runs goals, `eval_zero_shot`), and for RSD (null where not computed that epoch):
     regret_mean, population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
-    gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended).
+    gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended), population_weight_evenness;
+    for every method repr_extent and repr_effective_rank of the epoch's final-state representations
+    (rsd.diagnostics: a collapsed seed shows an effective rank near 1).
 
 eval.parquet columns
     common:  run (folder name), env, method, seed, epoch (checkpoint epoch: epochs trained), env_steps,

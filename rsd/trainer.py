@@ -38,6 +38,7 @@ from rsd.checkpoint import (
 )
 from rsd.collect import Collector
 from rsd.config import TrainConfig, resolve, validate
+from rsd.diagnostics import representation_spread, weight_evenness
 from rsd.envs import make_env
 from rsd.eval_run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
 from rsd.eval_run import store as store_evaluation
@@ -138,11 +139,14 @@ class Trainer:
         times["time_collect"] = time.perf_counter() - t
         self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
         self.train_coverage.add(paths.xy[:, 1:].reshape(-1, 2))
+        # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action), with φ
+        # as it was before this epoch's updates; RSD's generator records it, every method logs its spread.
+        final = self.method.represent(torch.as_tensor(paths.obs[:, -1], device=self.device)).float().cpu().numpy()
+        diagnostics = representation_spread(final)
         if self.generator is not None:
-            # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action),
-            # with φ as it was before this epoch's updates.
-            last = torch.as_tensor(paths.obs[:, -1], device=self.device)
-            self.generator.record_final_states(self.method.represent(last).float().cpu().numpy())
+            self.generator.record_final_states(final)
+            diagnostics["population_weight_evenness"] = weight_evenness(self.generator.population_weights())
+        row.update({k: v for k, v in diagnostics.items() if math.isfinite(v)})  # empty where undefined
         self.env_steps += paths.num_paths * paths.length
         self.buffer_ready = self.buffer_ready or len(self.buffer) >= cfg.min_buffer_size
 
