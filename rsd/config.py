@@ -249,16 +249,48 @@ def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-
     return TrainConfig(**values)
 
 
+#: The value of each field that means "auto" (resolved by :func:`auto_value`).
+AUTO_MARKERS: dict[str, Any] = {"skill_dim": 0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0}
+
+
+def auto_value(name: str, method: str, env: str) -> Any:
+    """The value an "auto" field takes for ``method`` on ``env`` — the one place these rules live.
+
+    skill_dim: 2 on pointmaze, 4 on the ant envs (docs/reference.md §14, §15.2). grad_clip_norm: 3 for RSD,
+    off (0) for the baselines (docs/reference.md §2). dual_lambda_init: 30 for METRA (METRA's main), 20
+    otherwise (RSD's main; LSD, DIAYN and DADS have no dual variable).
+    """
+    if name == "skill_dim":
+        if env.startswith("pointmaze"):
+            return 2
+        if env.startswith("ant"):
+            return 4
+        raise ConfigError(f"skill_dim = 0 (auto) is only defined for pointmaze-* and ant* envs, not {env!r}")
+    if name == "grad_clip_norm":
+        return 3.0 if method == "rsd" else 0.0
+    if name == "dual_lambda_init":
+        return 30.0 if method == "metra" else 20.0
+    raise KeyError(f"{name!r} has no auto value")
+
+
 def resolve(cfg: TrainConfig) -> TrainConfig:
     """A copy with the auto values filled in: skill_dim, grad_clip_norm, dual_lambda_init (idempotent)."""
-    changes: dict[str, Any] = {}
-    if cfg.skill_dim == 0:
-        changes["skill_dim"] = 2 if cfg.env.startswith("pointmaze") else 4
-    if cfg.grad_clip_norm == -1.0:
-        changes["grad_clip_norm"] = 3.0 if cfg.method == "rsd" else 0.0
-    if cfg.dual_lambda_init == 0.0:
-        changes["dual_lambda_init"] = 30.0 if cfg.method == "metra" else 20.0
+    changes = {}
+    for name, marker in AUTO_MARKERS.items():
+        if getattr(cfg, name) == marker:
+            try:
+                changes[name] = auto_value(name, cfg.method, cfg.env)
+            except ConfigError:
+                pass  # an unknown env: left as is, for validate() to name the env
     return dataclasses.replace(cfg, **changes)
+
+
+def resolved(cfg: Any, name: str) -> Any:
+    """``cfg.<name>``, which must not be its "auto" marker: networks are built from resolved configs only."""
+    value = getattr(cfg, name)
+    if value == AUTO_MARKERS[name]:
+        raise ValueError(f"{name} is still 'auto' ({value!r}); build networks from rsd.config.resolve(cfg)")
+    return value
 
 
 # ---------------------------------------------------------------- validation
@@ -302,13 +334,13 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     ``device_must_exist=False`` checks only the device's spelling (a stored run opened on another machine).
     """
     _validate_types(cfg)
-    cfg = resolve(cfg)
     if cfg.method not in METHODS:
         raise _unknown("method", cfg.method, METHODS)
     if cfg.env not in (names := env_names()):
         raise _unknown("env", cfg.env, names)
     if cfg.preset not in PRESETS:
         raise _unknown("preset", cfg.preset, PRESETS)
+    cfg = resolve(cfg)
     for name, choices in _CHOICES.items():
         value = getattr(cfg, name)
         if value not in choices:

@@ -18,7 +18,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from rsd.batch import Batch
-from rsd.methods.base import adam, effective_grad_clip, finalize_metrics, gradient_step
+from rsd.config import resolved
+from rsd.methods.base import adam, finalize_metrics, gradient_step
 from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, tanh_normal_log_prob
 
 
@@ -92,7 +93,7 @@ class SAC:
         self.target_entropy = -action_dim / 2.0 * cfg.target_entropy_coef
         self.gamma = float(cfg.gamma)
         self.tau = float(cfg.tau)
-        self.grad_clip = effective_grad_clip(cfg)
+        self.grad_clip = float(resolved(cfg, "grad_clip_norm"))
         self._q_params: list[Tensor] = list(self.q.parameters())
         self._q_target_params: list[Tensor] = list(self.q_target.parameters())
         self._pi_params: list[Tensor] = list(self.policy.parameters())

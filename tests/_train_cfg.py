@@ -8,6 +8,7 @@ from typing import Any
 import torch
 
 from rsd.batch import Batch
+from rsd.config import AUTO_MARKERS, auto_value
 
 DEFAULTS: dict[str, Any] = dict(
     env="pointmaze-large",
@@ -48,10 +49,15 @@ SKILL_DIM = 3
 
 
 def make_cfg(**overrides: Any) -> SimpleNamespace:
+    """The DEFAULTS with ``overrides``; "auto" values resolved as rsd.config.resolve does (by cfg.method)."""
     unknown = set(overrides) - set(DEFAULTS)
     if unknown:
         raise KeyError(f"unknown config fields {sorted(unknown)}")
-    return SimpleNamespace(**(DEFAULTS | overrides))
+    values = DEFAULTS | overrides
+    for name, marker in AUTO_MARKERS.items():
+        if values[name] == marker:
+            values[name] = auto_value(name, values["method"], values["env"])
+    return SimpleNamespace(**values)
 
 
 def random_batch(

@@ -6,12 +6,7 @@ from typing import Any
 
 import torch
 
-from rsd.methods.base import (
-    Method,
-    effective_grad_clip,
-    effective_lambda_init,
-    effective_skill_dim,
-)
+from rsd.methods.base import Method
 from rsd.methods.dads import DADS
 from rsd.methods.diayn import DIAYN
 from rsd.methods.lsd import LSD
@@ -41,8 +36,5 @@ __all__ = [
     "METRA",
     "RSD",
     "Method",
-    "effective_grad_clip",
-    "effective_lambda_init",
-    "effective_skill_dim",
     "make_method",
 ]

@@ -7,8 +7,8 @@ prior and the intrinsic reward. The trainer calls, per gradient step::
     rewards = method.rewards(batch)                 # with the updated φ (docs/reference.md §6.1)
     metrics |= sac.update(batch, rewards)           # Q → π → α → Polyak (docs/reference.md §6.2)
 
-``cfg`` is any object with the ``TrainConfig`` attribute names (rsd.config is not imported here, so the
-config module can import these helpers). The ``effective_*`` functions resolve the config's "auto" values.
+``cfg`` is any object with the ``TrainConfig`` attribute names whose "auto" values are resolved
+(``rsd.config.resolve``, the one owner of those rules).
 """
 
 from __future__ import annotations
@@ -24,48 +24,8 @@ import torch
 from torch import Tensor, nn
 
 from rsd.batch import Batch
+from rsd.config import resolved
 from rsd.nets import autocast
-
-RSD_GRAD_CLIP = 3.0
-LAMBDA_INIT = {"rsd": 20.0, "metra": 30.0}
-DEFAULT_LAMBDA_INIT = 30.0
-
-
-def effective_grad_clip(cfg: Any, method: str | None = None) -> float:
-    """Global-norm gradient clip: ``grad_clip_norm`` −1 (auto) ⇒ 3 for rsd, 0 (off) for the baselines (docs/reference.md §2).
-
-    ``method`` defaults to ``cfg.method``.
-    """
-    value = float(cfg.grad_clip_norm)
-    if value < 0:
-        return RSD_GRAD_CLIP if (method or cfg.method) == "rsd" else 0.0
-    return value
-
-
-def effective_lambda_init(cfg: Any, method: str | None = None) -> float:
-    """Initial dual λ: ``dual_lambda_init`` 0 (auto) ⇒ 20 for rsd (RSD's main), 30 otherwise (METRA's main).
-
-    ``method`` defaults to ``cfg.method``.
-    """
-    value = float(cfg.dual_lambda_init)
-    if value == 0:
-        return LAMBDA_INIT.get(method or cfg.method, DEFAULT_LAMBDA_INIT)
-    if value < 0:
-        raise ValueError(f"dual_lambda_init must be > 0 (or 0 for auto), got {value}")
-    return value
-
-
-def effective_skill_dim(cfg: Any) -> int:
-    """Skill dim: ``skill_dim`` 0 (auto) ⇒ 2 for pointmaze-* envs, 4 for ant envs (docs/reference.md §14, §15.2)."""
-    if int(cfg.skill_dim) > 0:
-        return int(cfg.skill_dim)
-    env = str(cfg.env)
-    if env.startswith("pointmaze"):
-        return 2
-    if env.startswith("ant"):
-        return 4
-    raise ValueError(f"skill_dim = 0 (auto) is only defined for pointmaze-* and ant* envs, not {env!r}")
-
 
 def unit_vector_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
     """``g / ‖g‖`` with ``g ~ N(0, I_d)`` (METRA/LSD prior; RSD before the buffer is ready), float32 [n, d]."""
@@ -138,7 +98,7 @@ class Method(abc.ABC):
         self.action_dim = action_dim
         self.skill_dim = skill_dim
         self.device = torch.device(device)
-        self.grad_clip = effective_grad_clip(cfg, self.name)
+        self.grad_clip = float(resolved(cfg, "grad_clip_norm"))
         self.modules: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
 

@@ -9,11 +9,11 @@ import torch
 from torch import Tensor
 
 from rsd.batch import Batch
+from rsd.config import resolved
 from rsd.methods.base import (
     Method,
     Scalar,
     adam,
-    effective_lambda_init,
     finalize_metrics,
     gradient_step,
     unit_vector_skills,
@@ -52,7 +52,7 @@ class METRA(Method):
         self.phi_params = list(self.encoder.parameters())
         self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
         if self.dual_constraint:
-            self.dual: Scalar = self._register("dual", Scalar(effective_lambda_init(cfg, self.name)))
+            self.dual: Scalar = self._register("dual", Scalar(float(resolved(cfg, "dual_lambda_init"))))
             self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:

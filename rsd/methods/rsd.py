@@ -9,11 +9,11 @@ import torch
 from torch import Tensor
 
 from rsd.batch import Batch
+from rsd.config import resolved
 from rsd.methods.base import (
     Method,
     Scalar,
     adam,
-    effective_lambda_init,
     finalize_metrics,
     gradient_step,
     unit_vector_skills,
@@ -72,7 +72,7 @@ class RSD(Method):
         self.encoder: Encoder = self._register(
             "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
         )
-        self.dual: Scalar = self._register("dual", Scalar(effective_lambda_init(cfg, self.name)))
+        self.dual: Scalar = self._register("dual", Scalar(float(resolved(cfg, "dual_lambda_init"))))
         # Only the mean network is trained; the std net never gets a gradient (docs/reference.md §2).
         self.phi_params = list(self.encoder.parameters())
         self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
