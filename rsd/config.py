@@ -35,6 +35,11 @@ from rsd.results import COVER_PROTOCOLS, SUCCESS_RULES
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
 PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
+#: The regret-aware generator's switches (docs/config.md, "generator").
+KL_MODES: tuple[str, ...] = ("authors", "mc")
+CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")
+STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
+EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
 
 # Until `rsd.envs` is importable on every branch (it lands on main with the envs work), validation
 # falls back to this list; the names are the ones `rsd.envs.ENV_NAMES` defines.
@@ -195,10 +200,10 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "method": METHODS,
     "preset": PRESETS,
     "precision": PRECISIONS,
-    "kl_mode": ("authors", "mc"),
-    "confidence_mode": ("chunked", "global"),
-    "stage_rule": ("authors", "fixed"),
-    "explore_type": ("generator", "uniform"),
+    "kl_mode": KL_MODES,
+    "confidence_mode": CONFIDENCE_MODES,
+    "stage_rule": STAGE_RULES,
+    "explore_type": EXPLORE_TYPES,
     "eval_success_rule": SUCCESS_RULES,
 }
 
@@ -450,6 +455,12 @@ def _validate_ranges(cfg: TrainConfig) -> None:
         raise ConfigError(
             f"min_buffer_size ({cfg.min_buffer_size}) must not exceed buffer_size ({cfg.buffer_size}): training would never start"
         )
+    if cfg.method == "rsd" and cfg.trajectories_per_epoch < 2:
+        # The generator standardises the regret over the epoch's skills, which needs at least two.
+        raise ConfigError(f"trajectories_per_epoch must be >= 2 for rsd; got {cfg.trajectories_per_epoch}")
+    if cfg.method == "rsd" and cfg.population_size < 2:
+        # A window of one would be emptied by the pop, leaving no p_win to train against.
+        raise ConfigError(f"population_size must be >= 2 for rsd; got {cfg.population_size}")
     epoch_steps = cfg.max_path_length * cfg.trajectories_per_epoch
     if cfg.total_env_steps < epoch_steps:
         raise ConfigError(

@@ -33,6 +33,7 @@ implemented):
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ import torch
 from torch import Tensor
 
 from rsd._core import Population, SeenBuffer
+from rsd.config import CONFIDENCE_MODES, EXPLORE_TYPES, KL_MODES, STAGE_RULES  # noqa: F401 (the generator's switches)
 
 RegretFn = Callable[[Tensor], "Tensor | tuple[Tensor, Tensor]"]
 
@@ -57,11 +59,6 @@ _SEED_BOUND = 2**63
 
 STATE_FORMAT = "rsd.SkillGenerator"
 STATE_VERSION = 1
-
-KL_MODES = ("authors", "mc")
-CONFIDENCE_MODES = ("chunked", "global")
-STAGE_RULES = ("authors", "fixed")
-EXPLORE_TYPES = ("generator", "uniform")
 
 INFO_KEYS = (
     "stage_boundary",
@@ -154,40 +151,6 @@ def confidence_terms(log_q_points: Tensor, chunks: int, mode: str) -> Tensor:
 # ----------------------------------------------------------------------------------------------
 
 
-def _cfg_value(cfg: Any, name: str) -> Any:
-    if not hasattr(cfg, name):
-        raise ValueError(f"cfg has no attribute {name!r} (needed by SkillGenerator)")
-    return getattr(cfg, name)
-
-
-def _int_field(cfg: Any, name: str, minimum: int) -> int:
-    value = _cfg_value(cfg, name)
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"cfg.{name} must be an int >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"cfg.{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _float_field(cfg: Any, name: str, *, minimum: float, strict: bool) -> float:
-    value = _cfg_value(cfg, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"cfg.{name} must be a number, got {value!r}")
-    value = float(value)
-    bad = value <= minimum if strict else value < minimum
-    if not math.isfinite(value) or bad:
-        relation = ">" if strict else ">="
-        raise ValueError(f"cfg.{name} must be finite and {relation} {minimum}, got {value}")
-    return value
-
-
-def _choice_field(cfg: Any, name: str, choices: tuple[str, ...]) -> str:
-    value = _cfg_value(cfg, name)
-    if value not in choices:
-        raise ValueError(f"cfg.{name} must be one of {choices}, got {value!r}")
-    return str(value)
-
-
 @dataclass(frozen=True)
 class GeneratorSettings:
     """The validated subset of the training config the generator reads (names as in TrainConfig)."""
@@ -213,43 +176,9 @@ class GeneratorSettings:
 
     @classmethod
     def from_cfg(cls, cfg: Any) -> GeneratorSettings:
-        """Read and validate; ValueError naming the field for anything out of range."""
-        settings = cls(
-            # R_hat divides by the batch std, which needs at least two samples.
-            batch=_int_field(cfg, "trajectories_per_epoch", 2),
-            gen_lr=_float_field(cfg, "gen_lr", minimum=0.0, strict=True),
-            gen_steps=_int_field(cfg, "gen_steps", 0),
-            gen_init_std=_float_field(cfg, "gen_init_std", minimum=0.0, strict=True),
-            gen_std_min=_float_field(cfg, "gen_std_min", minimum=0.0, strict=True),
-            gen_std_max=_float_field(cfg, "gen_std_max", minimum=0.0, strict=True),
-            gen_grad_clip=_float_field(cfg, "gen_grad_clip", minimum=0.0, strict=False),
-            gen_kl_weight=_float_field(cfg, "gen_kl_weight", minimum=0.0, strict=False),
-            gen_conf_weight=_float_field(cfg, "gen_conf_weight", minimum=0.0, strict=False),
-            # A window of one would be emptied by the pop, leaving no p_win to train against.
-            population_size=_int_field(cfg, "population_size", 2),
-            stage_repeat=_int_field(cfg, "stage_repeat", 1),
-            dedup_threshold=_float_field(cfg, "dedup_threshold", minimum=0.0, strict=False),
-            min_weight_factor=_float_field(cfg, "min_weight_factor", minimum=0.0, strict=False),
-            kl_mode=_choice_field(cfg, "kl_mode", KL_MODES),
-            confidence_mode=_choice_field(cfg, "confidence_mode", CONFIDENCE_MODES),
-            stage_rule=_choice_field(cfg, "stage_rule", STAGE_RULES),
-            fixed_stage_epochs=_int_field(cfg, "fixed_stage_epochs", 1),
-            explore_type=_choice_field(cfg, "explore_type", EXPLORE_TYPES),
-        )
-        if settings.gen_std_min > settings.gen_std_max:
-            raise ValueError(
-                f"cfg.gen_std_min ({settings.gen_std_min}) must be <= cfg.gen_std_max "
-                f"({settings.gen_std_max})"
-            )
-        if not settings.gen_std_min <= settings.gen_init_std <= settings.gen_std_max:
-            raise ValueError(
-                f"cfg.gen_init_std ({settings.gen_init_std}) must lie in [gen_std_min, gen_std_max]"
-                f" = [{settings.gen_std_min}, {settings.gen_std_max}]"
-            )
-        # The floor min_weight_factor / population_size on every weight must leave a distribution.
-        if settings.min_weight_factor > 1.0:
-            raise ValueError(f"cfg.min_weight_factor must be <= 1, got {settings.min_weight_factor}")
-        return settings
+        """The generator's fields of ``cfg``, which rsd.config.validate has checked (the one place ranges live)."""
+        names = [f.name for f in dataclasses.fields(cls) if f.name != "batch"]
+        return cls(batch=int(cfg.trajectories_per_epoch), **{name: getattr(cfg, name) for name in names})
 
 
 # ----------------------------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -13,6 +14,7 @@ import torch
 from _generator_cfg import make_cfg
 from numpy.testing import assert_allclose
 
+from rsd.config import ConfigError, make_config, validate
 from rsd.generator import (
     INFO_KEYS,
     SkillGenerator,
@@ -523,14 +525,14 @@ def test_load_state_dict_refuses_mismatches():
         {"explore_type": "SZN"},
     ],
 )
-def test_bad_config_values_raise_value_error(override):
-    with pytest.raises(ValueError, match=next(iter(override))):
-        SkillGenerator(make_cfg(**override), 2, seed=0, device="cpu")
+def test_bad_generator_values_are_refused_by_the_config(override):
+    # The config validates the generator's fields once, at the door; the generator reads them as they are.
+    cfg = dataclasses.replace(make_config("cpu", "rsd", "pointmaze-large"), **override)
+    with pytest.raises(ConfigError, match=next(iter(override))):
+        validate(cfg)
 
 
-def test_missing_config_fields_and_bad_arguments_raise_value_error():
-    with pytest.raises(ValueError, match="gen_lr"):
-        SkillGenerator(types.SimpleNamespace(trajectories_per_epoch=16), 2, seed=0, device="cpu")
+def test_bad_arguments_raise_value_error():
     with pytest.raises(ValueError, match="skill_dim"):
         SkillGenerator(make_cfg(), 0, seed=0, device="cpu")
     with pytest.raises(ValueError, match="seed"):
