@@ -2,7 +2,7 @@
 
 from collections.abc import Sequence
 from os import PathLike
-from typing import Any, final
+from typing import Any, ClassVar, final
 
 import numpy as np
 import numpy.typing as npt
@@ -16,6 +16,8 @@ _FloatArray = npt.NDArray[np.float32] | npt.NDArray[np.float64]
 class TransitionBuffer:
     """FIFO replay ring of transitions; each slot is one contiguous f32 row, s0 stored once per path."""
 
+    #: The keys of the dicts `sample` and `get` return, in order.
+    FIELDS: ClassVar[tuple[str, str, str, str, str, str]]
     def __new__(cls, capacity: int, obs_dim: int, action_dim: int, skill_dim: int, seed: int = 0) -> TransitionBuffer: ...
     def add_path(
         self, obs: _FloatArray, next_obs: _FloatArray, actions: _FloatArray, skills: _FloatArray, dones: npt.NDArray[np.generic]

@@ -9,7 +9,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
-FIELDS = ("obs", "next_obs", "actions", "skills", "s0", "dones")
+from rsd._core import TransitionBuffer
+
+#: The batch's keys, as the core defines them (the dicts TransitionBuffer.sample returns).
+FIELDS: tuple[str, ...] = TransitionBuffer.FIELDS
 
 
 @dataclass(frozen=True)

@@ -88,3 +88,13 @@ def test_clear_and_repr(path_factory):
     buf.clear()
     assert len(buf) == 0
     assert buf.capacity == 10 and buf.obs_dim == 3 and buf.action_dim == 2 and buf.skill_dim == 2
+
+
+def test_the_batch_keys_are_defined_once_in_the_core():
+    from rsd.batch import FIELDS
+
+    assert TransitionBuffer.FIELDS == tuple(KEYS) == FIELDS
+    buf = TransitionBuffer(10, 3, 2, 2)
+    z = np.zeros((4, 3), np.float32)
+    buf.add_path(z, z, np.zeros((4, 2), np.float32), np.zeros(2, np.float32), np.zeros(4, np.float32))
+    assert tuple(buf.sample(3)) == TransitionBuffer.FIELDS

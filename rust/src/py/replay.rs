@@ -12,6 +12,9 @@ use pyo3::types::PyDict;
 use super::convert::{check_shape, count_arg, float_array, positive_arg, seed as seed_arg};
 use crate::replay::{self, BatchMut, Dims, PathRef};
 
+/// The keys of a sampled batch, in order: defined here once, exported as `TransitionBuffer.FIELDS`.
+const BATCH_FIELDS: [&str; 6] = ["obs", "next_obs", "actions", "skills", "s0", "dones"];
+
 /// FIFO replay ring of transitions, columns stored as contiguous f32 (docs/reference.md §3).
 #[pyclass(module = "rsd._core")]
 pub struct TransitionBuffer {
@@ -179,18 +182,34 @@ impl TransitionBuffer {
             py.detach(|| inner.gather(slots, &mut out));
         }
         let dict = PyDict::new(py);
-        dict.set_item("obs", obs)?;
-        dict.set_item("next_obs", next_obs)?;
-        dict.set_item("actions", actions)?;
-        dict.set_item("skills", skills)?;
-        dict.set_item("s0", s0)?;
-        dict.set_item("dones", dones)?;
+        let [k_obs, k_next, k_actions, k_skills, k_s0, k_dones] = BATCH_FIELDS;
+        dict.set_item(k_obs, obs)?;
+        dict.set_item(k_next, next_obs)?;
+        dict.set_item(k_actions, actions)?;
+        dict.set_item(k_skills, skills)?;
+        dict.set_item(k_s0, s0)?;
+        dict.set_item(k_dones, dones)?;
         Ok(dict)
     }
 }
 
 #[pymethods]
 impl TransitionBuffer {
+    /// The keys of the dicts `sample` and `get` return, in order.
+    #[classattr]
+    #[allow(non_snake_case)]
+    fn FIELDS() -> (
+        &'static str,
+        &'static str,
+        &'static str,
+        &'static str,
+        &'static str,
+        &'static str,
+    ) {
+        let [a, b, c, d, e, f] = BATCH_FIELDS;
+        (a, b, c, d, e, f)
+    }
+
     #[new]
     #[pyo3(signature = (capacity, obs_dim, action_dim, skill_dim, seed = 0))]
     fn new(
