@@ -13,7 +13,6 @@ RNG states (ByteTensors), numpy ``bit_generator.state`` dicts (arbitrary-size in
 from __future__ import annotations
 
 import errno
-import hashlib
 import json
 import os
 import re
@@ -25,7 +24,7 @@ from typing import Any
 
 from rsd import config as config_mod
 from rsd.results import CHECKPOINT_DIR, CONFIG_FILE
-from rsd.runfiles import atomic_write, atomic_write_json, fsync_dir
+from rsd.runfiles import atomic_write, atomic_write_json, file_sha256, fsync_dir
 
 STATE_FILE = "state.pt"
 REPLAY_FILE = "replay.rsdbuf"
@@ -45,14 +44,6 @@ def checkpoint_name(epoch: int) -> str:
     return f"epoch_{epoch:06d}"
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _fsync_file(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -62,7 +53,7 @@ def _fsync_file(path: Path) -> None:
 
 
 def _file_entry(path: Path) -> dict[str, Any]:
-    return {"sha256": _sha256(path), "bytes": path.stat().st_size}
+    return {"sha256": file_sha256(path), "bytes": path.stat().st_size}
 
 
 def _versions() -> tuple[str, str]:
@@ -264,7 +255,7 @@ def verify_checkpoint(
             raise CheckpointError(f"{file}: truncated ({size} of {entry['bytes']} bytes)")
         if size != entry["bytes"]:
             raise CheckpointError(f"{file}: {size} bytes, the manifest says {entry['bytes']}")
-        if check_hashes and _sha256(file) != entry["sha256"]:
+        if check_hashes and file_sha256(file) != entry["sha256"]:
             raise CheckpointError(f"{file}: corrupt (sha256 differs from the manifest)")
     return manifest
 

@@ -110,7 +110,8 @@ def _digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _file_digest(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """The sha256 hex digest of a file, read in 1 MiB chunks."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while chunk := f.read(1 << 20):
@@ -152,7 +153,7 @@ def write_checked(path: Path, data: bytes) -> None:
         except RunFileError:
             before = None  # a damaged sidecar is replaced; the file itself is rewritten from memory
         if before is None:  # no usable sidecar: accept the old file as it is until the new one is in place
-            before = [_file_digest(path)]
+            before = [file_sha256(path)]
         _write_sidecar(path, [*dict.fromkeys([*before, new])])
         atomic_write_bytes(path, data)
     else:
@@ -175,7 +176,7 @@ def verify(path: Path) -> bool:
         raise RunFileError(f"{path}: not a regular file")
     if hashes is None:
         return False
-    if _file_digest(path) not in hashes:
+    if file_sha256(path) not in hashes:
         raise RunFileError(f"{path}: corrupt (its sha256 differs from {sidecar(path).name})")
     return True
 
