@@ -2,15 +2,17 @@
 
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+
+use super::Shared;
 use pyo3::types::PyDict;
 
 use super::convert::{float_matrix, to_numpy_2d};
 use crate::coverage;
 
 /// The CoverCoords metric: distinct cells `(floor(x / bin_size), floor(y / bin_size))` visited.
-#[pyclass(module = "rsd._core")]
+#[pyclass(module = "rsd._core", frozen)]
 pub struct CoverageGrid {
-    inner: coverage::CoverageGrid,
+    inner: Shared<coverage::CoverageGrid>,
 }
 
 #[pymethods]
@@ -19,44 +21,50 @@ impl CoverageGrid {
     #[pyo3(signature = (bin_size = 1.0))]
     fn new(bin_size: f64) -> PyResult<Self> {
         Ok(CoverageGrid {
-            inner: coverage::CoverageGrid::new(bin_size)?,
+            inner: Shared::new(coverage::CoverageGrid::new(bin_size)?),
         })
     }
 
     #[getter]
-    fn bin_size(&self) -> f64 {
-        self.inner.bin_size()
+    fn bin_size(&self, py: Python<'_>) -> f64 {
+        let inner = self.inner.read(py);
+        inner.bin_size()
     }
 
     /// Mark the cells of `xy` (float array [N, 2]); returns the number of newly covered cells.
-    fn add(&mut self, py: Python<'_>, xy: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn add(&self, py: Python<'_>, xy: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let mut inner = self.inner.write(py);
         let m = float_matrix::<f64>(xy, "xy", Some(2), "[N, 2]")?;
-        let inner = &mut self.inner;
+        let inner = &mut *inner;
         Ok(py.detach(|| inner.add(&m.data))?)
     }
 
-    fn count(&self) -> usize {
-        self.inner.count()
+    fn count(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.count()
     }
 
-    fn __len__(&self) -> usize {
-        self.inner.count()
+    fn __len__(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.count()
     }
 
     /// The visited cells as int64 [K, 2], sorted lexicographically.
     fn cells<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let cells = self.inner.cells();
+        let inner = self.inner.read(py);
+        let cells = inner.cells();
         let k = cells.len();
         let flat: Vec<i64> = cells.into_iter().flat_map(|(x, y)| [x, y]).collect();
         to_numpy_2d(py, flat, k, 2)
     }
 
-    fn clear(&mut self) {
-        self.inner.clear();
+    fn clear(&self, py: Python<'_>) {
+        let mut inner = self.inner.write(py);
+        inner.clear();
     }
 
     /// Add every cell of `other` (same bin size required).
-    fn union(&mut self, other: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn union(&self, py: Python<'_>, other: &Bound<'_, PyAny>) -> PyResult<()> {
         let other = other.cast::<CoverageGrid>().map_err(|_| {
             PyTypeError::new_err(format!(
                 "other: expected a CoverageGrid, got {}",
@@ -67,32 +75,29 @@ impl CoverageGrid {
                     .unwrap_or_default()
             ))
         })?;
-        let other_inner = other.try_borrow().map(|o| o.inner.clone());
-        match other_inner {
-            Ok(o) => Ok(self.inner.union(&o)?),
-            // Borrow fails only for `g.union(g)`, which is a no-op.
-            Err(_) => Ok(()),
+        if std::ptr::eq(other.get(), self) {
+            return Ok(()); // `g.union(g)` adds nothing (and must not wait for its own lock)
         }
+        // Copy the other grid's cells first, so the two locks are never held together.
+        let cells = other.get().inner.read(py).clone();
+        Ok(self.inner.write(py).union(&cells)?)
     }
 
-    fn copy(&self) -> CoverageGrid {
+    fn copy(&self, py: Python<'_>) -> CoverageGrid {
+        let inner = self.inner.read(py);
         CoverageGrid {
-            inner: self.inner.clone(),
+            inner: Shared::new(inner.clone()),
         }
     }
 
     /// JSON-serialisable state: `{"format": "rsd.CoverageGrid", "version": 1, "bin_size": …, "cells": [[x, y], …]}`.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let inner = self.inner.read(py);
         let d = PyDict::new(py);
         d.set_item("format", "rsd.CoverageGrid")?;
         d.set_item("version", 1)?;
-        d.set_item("bin_size", self.inner.bin_size())?;
-        let cells: Vec<[i64; 2]> = self
-            .inner
-            .cells()
-            .into_iter()
-            .map(|(x, y)| [x, y])
-            .collect();
+        d.set_item("bin_size", inner.bin_size())?;
+        let cells: Vec<[i64; 2]> = inner.cells().into_iter().map(|(x, y)| [x, y]).collect();
         d.set_item("cells", cells)?;
         Ok(d)
     }
@@ -131,15 +136,16 @@ impl CoverageGrid {
             })
             .collect::<PyResult<Vec<(i64, i64)>>>()?;
         Ok(CoverageGrid {
-            inner: coverage::CoverageGrid::from_cells(bin_size, &cells)?,
+            inner: Shared::new(coverage::CoverageGrid::from_cells(bin_size, &cells)?),
         })
     }
 
-    fn __repr__(&self) -> String {
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let inner = self.inner.read(py);
         format!(
             "CoverageGrid(bin_size={}, count={})",
-            self.inner.bin_size(),
-            self.inner.count()
+            inner.bin_size(),
+            inner.count()
         )
     }
 }

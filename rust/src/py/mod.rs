@@ -6,6 +6,44 @@ use pyo3::prelude::*;
 use crate::error::CoreError;
 
 pub mod convert;
+
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard, TryLockError};
+
+/// The state of a Python-visible core object, shareable between Python threads: any number of read-only
+/// calls run at once, a call that changes the object runs alone. A caller that has to wait releases the GIL
+/// while it waits, so the thread it waits for can finish. (PyO3's default borrow flag would instead raise
+/// `RuntimeError: Already borrowed` in the second thread.)
+pub struct Shared<T>(RwLock<T>);
+
+impl<T> Shared<T> {
+    pub fn new(value: T) -> Self {
+        Shared(RwLock::new(value))
+    }
+
+    /// Shared access for a read-only call.
+    pub fn read(&self, py: Python<'_>) -> RwLockReadGuard<'_, T> {
+        loop {
+            match self.0.try_read() {
+                Ok(guard) => return guard,
+                // A panic inside the core while writing: the value is still whole (every core operation
+                // validates before it mutates), so keep serving it.
+                Err(TryLockError::Poisoned(poisoned)) => return poisoned.into_inner(),
+                Err(TryLockError::WouldBlock) => py.detach(std::thread::yield_now),
+            }
+        }
+    }
+
+    /// Exclusive access for a call that changes the object.
+    pub fn write(&self, py: Python<'_>) -> RwLockWriteGuard<'_, T> {
+        loop {
+            match self.0.try_write() {
+                Ok(guard) => return guard,
+                Err(TryLockError::Poisoned(poisoned)) => return poisoned.into_inner(),
+                Err(TryLockError::WouldBlock) => py.detach(std::thread::yield_now),
+            }
+        }
+    }
+}
 mod coverage;
 mod population;
 mod replay;

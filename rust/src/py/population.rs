@@ -6,6 +6,8 @@
 use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+
+use super::Shared;
 use pyo3::types::{PyDict, PyString, PyTuple};
 
 use super::convert::{
@@ -31,9 +33,9 @@ const DICT_KEYS: [&str; 11] = [
 
 /// The skill-generator population P_z: diagonal-Gaussian components with stable integer ids and
 /// mixture weights (uniform after every add/remove, as the authors' `p_win`).
-#[pyclass(module = "rsd._core")]
+#[pyclass(module = "rsd._core", frozen)]
 pub struct Population {
-    inner: Core,
+    inner: Shared<Core>,
 }
 
 /// The `clamp` argument: `None` (no clamping) or a `(low, high)` pair of floats.
@@ -113,9 +115,9 @@ fn rows_to_lists(flat: &[f64], dim: usize) -> Vec<Vec<f64>> {
 }
 
 impl Population {
-    fn z_matrix(&self, z: &Bound<'_, PyAny>) -> PyResult<Matrix<f64>> {
-        let expected = format!("[N, {}]", self.inner.dim());
-        float_matrix::<f64>(z, "z", Some(self.inner.dim()), &expected)
+    fn z_matrix(core: &Core, z: &Bound<'_, PyAny>) -> PyResult<Matrix<f64>> {
+        let expected = format!("[N, {}]", core.dim());
+        float_matrix::<f64>(z, "z", Some(core.dim()), &expected)
     }
 
     fn draw<'py>(
@@ -127,16 +129,18 @@ impl Population {
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<i64>>)> {
         let n = count_arg(n, "n")?;
         let seed = non_negative_int(seed, "seed")?;
-        let (points, comps) = py.detach(|| self.inner.sample_with_components(n, seed, clamp.0))?;
+        let inner = self.inner.read(py);
+        let core = &*inner;
+        let (points, comps) = py.detach(|| core.sample_with_components(n, seed, clamp.0))?;
         let comps = comps.into_iter().map(|c| c as i64).collect();
         Ok((
-            to_numpy_2d(py, points, n, self.inner.dim())?,
+            to_numpy_2d(py, points, n, core.dim())?,
             PyArray1::from_vec(py, comps),
         ))
     }
 
-    fn scores_vector(&self, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-        float_vector(obj, name, Some(self.inner.len()))
+    fn scores_vector(core: &Core, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+        float_vector(obj, name, Some(core.len()))
     }
 }
 
@@ -153,103 +157,118 @@ impl Population {
         let dim = count_arg(dim, "dim")?;
         let max_size = count_arg(max_size, "max_size")?;
         Ok(Population {
-            inner: Core::new(dim, max_size, dedup_threshold, min_weight_factor)?,
+            inner: Shared::new(Core::new(
+                dim,
+                max_size,
+                dedup_threshold,
+                min_weight_factor,
+            )?),
         })
     }
 
     /// Add a component with mean `mean` and std `std` (length `dim` each). Returns its new id, or
     /// `None` when a member's mean lies closer than `dedup_threshold` (the candidate is discarded).
     /// Raises `ValueError` when the population is full. Weights become uniform.
-    fn add(&mut self, mean: &Bound<'_, PyAny>, std: &Bound<'_, PyAny>) -> PyResult<Option<u64>> {
-        let dim = self.inner.dim();
+    fn add(
+        &self,
+        py: Python<'_>,
+        mean: &Bound<'_, PyAny>,
+        std: &Bound<'_, PyAny>,
+    ) -> PyResult<Option<u64>> {
+        let mut inner = self.inner.write(py);
+        let dim = inner.dim();
         let mean = float_vector(mean, "mean", Some(dim))?;
         let std = float_vector(std, "std", Some(dim))?;
-        Ok(self.inner.add(&mean, &std)?)
+        Ok(inner.add(&mean, &std)?)
     }
 
     /// Remove the member with this id. Weights become uniform.
-    fn remove(&mut self, id: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn remove(&self, py: Python<'_>, id: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut inner = self.inner.write(py);
         let id = non_negative_int(id, "id")?;
-        Ok(self.inner.remove(id)?)
+        Ok(inner.remove(id)?)
     }
 
     /// Remove and return the id of the member with the lowest score (`scores` aligned with `ids()`;
     /// ties go to the earliest member). Weights become uniform.
-    fn remove_lowest(&mut self, scores: &Bound<'_, PyAny>) -> PyResult<u64> {
-        let scores = self.scores_vector(scores, "scores")?;
-        Ok(self.inner.remove_lowest(&scores)?)
+    fn remove_lowest(&self, py: Python<'_>, scores: &Bound<'_, PyAny>) -> PyResult<u64> {
+        let mut inner = self.inner.write(py);
+        let scores = Self::scores_vector(&inner, scores, "scores")?;
+        Ok(inner.remove_lowest(&scores)?)
     }
 
     /// Weights `p = softmax(scores)`, floored at `min_weight_factor / max_size`, renormalised.
-    fn set_weights_from_scores(&mut self, scores: &Bound<'_, PyAny>) -> PyResult<()> {
-        let scores = self.scores_vector(scores, "scores")?;
-        Ok(self.inner.set_weights_from_scores(&scores)?)
+    fn set_weights_from_scores(&self, py: Python<'_>, scores: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut inner = self.inner.write(py);
+        let scores = Self::scores_vector(&inner, scores, "scores")?;
+        Ok(inner.set_weights_from_scores(&scores)?)
     }
 
     /// Set the mixture weights directly (non-negative, not all zero); they are renormalised.
-    fn set_weights(&mut self, weights: &Bound<'_, PyAny>) -> PyResult<()> {
-        let weights = self.scores_vector(weights, "weights")?;
-        Ok(self.inner.set_weights(&weights)?)
+    fn set_weights(&self, py: Python<'_>, weights: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut inner = self.inner.write(py);
+        let weights = Self::scores_vector(&inner, weights, "weights")?;
+        Ok(inner.set_weights(&weights)?)
     }
 
     /// Component means, float64 `[K, dim]`.
     fn means<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        to_numpy_2d(
-            py,
-            self.inner.means().to_vec(),
-            self.inner.len(),
-            self.inner.dim(),
-        )
+        let inner = self.inner.read(py);
+        to_numpy_2d(py, inner.means().to_vec(), inner.len(), inner.dim())
     }
 
     /// Component standard deviations, float64 `[K, dim]`.
     fn stds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        to_numpy_2d(
-            py,
-            self.inner.stds().to_vec(),
-            self.inner.len(),
-            self.inner.dim(),
-        )
+        let inner = self.inner.read(py);
+        to_numpy_2d(py, inner.stds().to_vec(), inner.len(), inner.dim())
     }
 
     /// Mixture weights, float64 `[K]`, summing to 1.
     fn weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.weights().to_vec())
+        let inner = self.inner.read(py);
+        PyArray1::from_vec(py, inner.weights().to_vec())
     }
 
     /// Member ids in row order, int64 `[K]`.
     fn ids<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_vec(py, self.inner.ids().iter().map(|&i| i as i64).collect())
+        let inner = self.inner.read(py);
+        PyArray1::from_vec(py, inner.ids().iter().map(|&i| i as i64).collect())
     }
 
-    fn __len__(&self) -> usize {
-        self.inner.len()
-    }
-
-    #[getter]
-    fn dim(&self) -> usize {
-        self.inner.dim()
+    fn __len__(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.len()
     }
 
     #[getter]
-    fn max_size(&self) -> usize {
-        self.inner.max_size()
+    fn dim(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dim()
     }
 
     #[getter]
-    fn dedup_threshold(&self) -> f64 {
-        self.inner.dedup_threshold()
+    fn max_size(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.max_size()
     }
 
     #[getter]
-    fn min_weight_factor(&self) -> f64 {
-        self.inner.min_weight_factor()
+    fn dedup_threshold(&self, py: Python<'_>) -> f64 {
+        let inner = self.inner.read(py);
+        inner.dedup_threshold()
+    }
+
+    #[getter]
+    fn min_weight_factor(&self, py: Python<'_>) -> f64 {
+        let inner = self.inner.read(py);
+        inner.min_weight_factor()
     }
 
     /// The id the next successful `add` will return (ids are never reused).
     #[getter]
-    fn next_id(&self) -> u64 {
-        self.inner.next_id()
+    fn next_id(&self, py: Python<'_>) -> u64 {
+        let inner = self.inner.read(py);
+        inner.next_id()
     }
 
     /// Log-density of the weighted mixture at `z` (float32/float64 `[N, dim]`), float64 `[N]`.
@@ -258,8 +277,9 @@ impl Population {
         py: Python<'py>,
         z: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let z = self.z_matrix(z)?;
-        let out = py.detach(|| self.inner.log_prob(&z.data))?;
+        let inner = self.inner.read(py);
+        let z = Self::z_matrix(&inner, z)?;
+        let out = py.detach(|| inner.log_prob(&z.data))?;
         Ok(PyArray1::from_vec(py, out))
     }
 
@@ -269,9 +289,10 @@ impl Population {
         py: Python<'py>,
         z: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let z = self.z_matrix(z)?;
-        let out = py.detach(|| self.inner.component_log_prob(&z.data))?;
-        to_numpy_2d(py, out, z.rows, self.inner.len())
+        let inner = self.inner.read(py);
+        let z = Self::z_matrix(&inner, z)?;
+        let out = py.detach(|| inner.component_log_prob(&z.data))?;
+        to_numpy_2d(py, out, z.rows, inner.len())
     }
 
     /// `n` points from the mixture, float64 `[n, dim]`, every coordinate clipped to `clamp`
@@ -307,14 +328,16 @@ impl Population {
         n_samples: &Bound<'_, PyAny>,
         seed: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
+        let inner = self.inner.read(py);
         let n = count_arg(n_samples, "n_samples")?;
         let seed = non_negative_int(seed, "seed")?;
-        Ok(py.detach(|| self.inner.entropy(n, seed))?)
+        Ok(py.detach(|| inner.entropy(n, seed))?)
     }
 
     /// A JSON-serialisable snapshot (plain lists, floats and ints) for checkpoints.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let p = &self.inner;
+        let inner = self.inner.read(py);
+        let p = &*inner;
         let d = PyDict::new(py);
         d.set_item("format", FORMAT)?;
         d.set_item("version", VERSION)?;
@@ -380,7 +403,7 @@ impl Population {
             next_id: dict_value(d, "next_id", "a non-negative int")?,
         };
         Ok(Population {
-            inner: Core::from_parts(parts)?,
+            inner: Shared::new(Core::from_parts(parts)?),
         })
     }
 
@@ -395,8 +418,9 @@ impl Population {
         )
     }
 
-    fn __repr__(&self) -> String {
-        let p = &self.inner;
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let inner = self.inner.read(py);
+        let p = &*inner;
         format!(
             "Population(dim={}, max_size={}, len={}, ids={:?})",
             p.dim(),

@@ -7,6 +7,8 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+
+use super::Shared;
 use pyo3::types::PyDict;
 
 use super::convert::{check_shape, count_arg, float_array, positive_arg, seed as seed_arg};
@@ -16,9 +18,9 @@ use crate::replay::{self, BatchMut, Dims, PathRef};
 const BATCH_FIELDS: [&str; 6] = ["obs", "next_obs", "actions", "skills", "s0", "dones"];
 
 /// FIFO replay ring of transitions, columns stored as contiguous f32 (docs/reference.md §3).
-#[pyclass(module = "rsd._core")]
+#[pyclass(module = "rsd._core", frozen)]
 pub struct TransitionBuffer {
-    inner: replay::TransitionBuffer,
+    inner: Shared<replay::TransitionBuffer>,
 }
 
 /// The columns of one or more paths, converted and shape-checked.
@@ -37,8 +39,7 @@ impl TransitionBuffer {
     /// Convert `obs, next_obs, actions, skills, dones` of shape `lead + [·]` where `lead` is `[T]`
     /// (`batched = false`) or `[B, T]`. A skill may also be given once per path (`[d]` / `[B, d]`),
     /// and dones may omit their trailing axis of 1.
-    fn columns(&self, args: [&Bound<'_, PyAny>; 5], batched: bool) -> PyResult<Columns> {
-        let d = self.inner.dims();
+    fn columns(d: Dims, args: [&Bound<'_, PyAny>; 5], batched: bool) -> PyResult<Columns> {
         let [obs, next_obs, actions, skills, dones] = args;
         let lead = if batched { "B, T" } else { "T" };
         let (obs_v, shape) =
@@ -134,9 +135,12 @@ impl TransitionBuffer {
         })
     }
 
-    fn add_columns(&mut self, py: Python<'_>, c: Columns) -> PyResult<()> {
-        let d = self.inner.dims();
-        let inner = &mut self.inner;
+    fn add_columns(
+        py: Python<'_>,
+        inner: &mut replay::TransitionBuffer,
+        c: Columns,
+    ) -> PyResult<()> {
+        let d = inner.dims();
         py.detach(|| {
             for p in 0..c.b {
                 // Rows of path p in a column of width w.
@@ -156,8 +160,12 @@ impl TransitionBuffer {
         Ok(())
     }
 
-    fn batch_dict<'py>(&self, py: Python<'py>, slots: &[usize]) -> PyResult<Bound<'py, PyDict>> {
-        let d = self.inner.dims();
+    fn batch_dict<'py>(
+        py: Python<'py>,
+        inner: &replay::TransitionBuffer,
+        slots: &[usize],
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let d = inner.dims();
         let m = slots.len();
         // SAFETY (all `new` + `as_slice_mut` below): the arrays are freshly allocated, C-contiguous,
         // not yet visible to Python, and every element is written by `gather` before they are returned.
@@ -178,7 +186,6 @@ impl TransitionBuffer {
                     dones: dones.as_slice_mut()?,
                 }
             };
-            let inner = &self.inner;
             py.detach(|| inner.gather(slots, &mut out));
         }
         let dict = PyDict::new(py);
@@ -226,14 +233,17 @@ impl TransitionBuffer {
             skill: positive_arg(skill_dim, "skill_dim")?,
         };
         Ok(TransitionBuffer {
-            inner: replay::TransitionBuffer::new(dims, seed_arg(seed, "seed")?)?,
+            inner: Shared::new(replay::TransitionBuffer::new(
+                dims,
+                seed_arg(seed, "seed")?,
+            )?),
         })
     }
 
     /// Append one path: `obs, next_obs [T, obs_dim]`, `actions [T, action_dim]`,
     /// `skills [T, skill_dim]` (or `[skill_dim]`, one skill for the path), `dones [T]` (or `[T, 1]`).
     fn add_path(
-        &mut self,
+        &self,
         py: Python<'_>,
         obs: &Bound<'_, PyAny>,
         next_obs: &Bound<'_, PyAny>,
@@ -241,14 +251,15 @@ impl TransitionBuffer {
         skills: &Bound<'_, PyAny>,
         dones: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let c = self.columns([obs, next_obs, actions, skills, dones], false)?;
-        self.add_columns(py, c)
+        let mut inner = self.inner.write(py);
+        let c = Self::columns(inner.dims(), [obs, next_obs, actions, skills, dones], false)?;
+        Self::add_columns(py, &mut inner, c)
     }
 
     /// Append B paths of equal length T at once: every argument with a leading `[B, T]`
     /// (skills may be `[B, skill_dim]`). Nothing is added if any argument is invalid.
     fn add_paths(
-        &mut self,
+        &self,
         py: Python<'_>,
         obs: &Bound<'_, PyAny>,
         next_obs: &Bound<'_, PyAny>,
@@ -256,20 +267,22 @@ impl TransitionBuffer {
         skills: &Bound<'_, PyAny>,
         dones: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let c = self.columns([obs, next_obs, actions, skills, dones], true)?;
-        self.add_columns(py, c)
+        let mut inner = self.inner.write(py);
+        let c = Self::columns(inner.dims(), [obs, next_obs, actions, skills, dones], true)?;
+        Self::add_columns(py, &mut inner, c)
     }
 
     /// `batch_size` transitions drawn uniformly with replacement: a dict of float32 arrays
     /// `obs, next_obs, actions, skills, s0 [batch, ·]` and `dones [batch]`.
     fn sample<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         batch_size: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let mut inner = self.inner.write(py);
         let batch_size = positive_arg(batch_size, "batch_size")?;
-        let slots = self.inner.draw_indices(batch_size)?;
-        self.batch_dict(py, &slots)
+        let slots = inner.draw_indices(batch_size)?;
+        Self::batch_dict(py, &inner, &slots)
     }
 
     /// The transitions at the given slot indices (int array, each `< len(buffer)`), as `sample` returns them.
@@ -278,6 +291,7 @@ impl TransitionBuffer {
         py: Python<'py>,
         indices: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let inner = self.inner.read(py);
         let arr = indices.cast::<PyUntypedArray>().ok();
         let kind_ok = arr
             .as_ref()
@@ -299,64 +313,76 @@ impl TransitionBuffer {
                     .map_err(|_| PyValueError::new_err(format!("indices: {i} is negative")))
             })
             .collect::<PyResult<Vec<usize>>>()?;
-        self.inner.check_slots(&slots)?;
-        self.batch_dict(py, &slots)
+        inner.check_slots(&slots)?;
+        Self::batch_dict(py, &inner, &slots)
     }
 
     /// Position of each slot in FIFO order (0 = oldest transition).
-    fn age_order(&self, slot: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn age_order(&self, py: Python<'_>, slot: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let inner = self.inner.read(py);
         let slot = count_arg(slot, "slot")?;
-        self.inner.check_slots(&[slot])?;
-        Ok(self.inner.age_order(slot))
+        inner.check_slots(&[slot])?;
+        Ok(inner.age_order(slot))
     }
 
-    fn __len__(&self) -> usize {
-        self.inner.len()
+    fn __len__(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.len()
     }
 
     #[getter]
-    fn capacity(&self) -> usize {
-        self.inner.dims().capacity
+    fn capacity(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dims().capacity
     }
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.inner.dims().obs
+    fn obs_dim(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dims().obs
     }
     #[getter]
-    fn action_dim(&self) -> usize {
-        self.inner.dims().action
+    fn action_dim(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dims().action
     }
     #[getter]
-    fn skill_dim(&self) -> usize {
-        self.inner.dims().skill
+    fn skill_dim(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dims().skill
     }
     /// Number of paths added since creation.
     #[getter]
-    fn paths_added(&self) -> u64 {
-        self.inner.paths_added()
+    fn paths_added(&self, py: Python<'_>) -> u64 {
+        let inner = self.inner.read(py);
+        inner.paths_added()
     }
     /// Bytes held by the buffer's arrays.
     #[getter]
-    fn nbytes(&self) -> usize {
-        self.inner.nbytes()
+    fn nbytes(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.nbytes()
     }
 
     /// The sampler's RNG state (four unsigned 64-bit words).
-    fn rng_state(&self) -> [u64; 4] {
-        self.inner.rng_state()
+    fn rng_state(&self, py: Python<'_>) -> [u64; 4] {
+        let inner = self.inner.read(py);
+        inner.rng_state()
     }
 
-    fn set_rng_state(&mut self, state: [u64; 4]) -> PyResult<()> {
-        Ok(self.inner.set_rng_state(state)?)
+    fn set_rng_state(&self, py: Python<'_>, state: [u64; 4]) -> PyResult<()> {
+        let mut inner = self.inner.write(py);
+        Ok(inner.set_rng_state(state)?)
     }
 
-    fn clear(&mut self) {
-        self.inner.clear();
+    fn clear(&self, py: Python<'_>) {
+        let mut inner = self.inner.write(py);
+        inner.clear();
     }
 
     /// Write the whole buffer (contents, FIFO position, RNG state) to `path` atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        let inner = &self.inner;
+        let inner = self.inner.read(py);
+        let inner = &*inner;
         Ok(py.detach(|| inner.save(&path))?)
     }
 
@@ -364,18 +390,21 @@ impl TransitionBuffer {
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<TransitionBuffer> {
         let inner = py.detach(|| replay::TransitionBuffer::load(&path))?;
-        Ok(TransitionBuffer { inner })
+        Ok(TransitionBuffer {
+            inner: Shared::new(inner),
+        })
     }
 
-    fn __repr__(&self) -> String {
-        let d = self.inner.dims();
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let inner = self.inner.read(py);
+        let d = inner.dims();
         format!(
             "TransitionBuffer(capacity={}, obs_dim={}, action_dim={}, skill_dim={}, len={})",
             d.capacity,
             d.obs,
             d.action,
             d.skill,
-            self.inner.len()
+            inner.len()
         )
     }
 }

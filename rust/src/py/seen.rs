@@ -5,13 +5,15 @@ use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+use super::Shared;
+
 use super::convert::{float_matrix, to_numpy_2d, Matrix};
 use crate::seen;
 
 /// Points in representation space with exact nearest-neighbour and max-Gaussian-density queries.
-#[pyclass(module = "rsd._core")]
+#[pyclass(module = "rsd._core", frozen)]
 pub struct SeenBuffer {
-    inner: seen::SeenBuffer,
+    inner: Shared<seen::SeenBuffer>,
 }
 
 /// `nearest`'s result: (indices int64 [M], distances float64 [M]).
@@ -30,12 +32,11 @@ fn non_negative(value: i64, name: &str) -> PyResult<usize> {
 impl SeenBuffer {
     /// `means` and `stds` as [M, dim] float matrices of the same shape, and `chunks` as a count.
     fn gaussians(
-        &self,
+        dim: usize,
         means: &Bound<'_, PyAny>,
         stds: &Bound<'_, PyAny>,
         chunks: Option<i64>,
     ) -> PyResult<(Matrix<f64>, Matrix<f64>, Option<usize>)> {
-        let dim = self.inner.dim();
         let means = float_matrix::<f64>(means, "means", Some(dim), &format!("[M, {dim}]"))?;
         let expected = format!("[{}, {dim}] (the shape of means)", means.rows);
         let stds = float_matrix::<f64>(stds, "stds", Some(dim), &expected)?;
@@ -69,47 +70,53 @@ impl SeenBuffer {
     fn new(dim: i64) -> PyResult<Self> {
         let dim = non_negative(dim, "dim")?;
         Ok(SeenBuffer {
-            inner: seen::SeenBuffer::new(dim)?,
+            inner: Shared::new(seen::SeenBuffer::new(dim)?),
         })
     }
 
     /// Append points of shape [N, dim] (float32 or float64, finite); N = 0 is a no-op.
-    fn extend(&mut self, points: &Bound<'_, PyAny>) -> PyResult<()> {
-        let dim = self.inner.dim();
+    fn extend(&self, py: Python<'_>, points: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut inner = self.inner.write(py);
+        let dim = inner.dim();
         let points = float_matrix::<f64>(points, "points", Some(dim), &format!("[N, {dim}]"))?;
-        Ok(self.inner.extend(&points.data)?)
+        Ok(inner.extend(&points.data)?)
     }
 
     /// Remove all points.
-    fn clear(&mut self) {
-        self.inner.clear();
+    fn clear(&self, py: Python<'_>) {
+        let mut inner = self.inner.write(py);
+        inner.clear();
     }
 
-    fn __len__(&self) -> usize {
-        self.inner.len()
+    fn __len__(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.len()
     }
 
     /// Dimension of the points.
     #[getter]
-    fn dim(&self) -> usize {
-        self.inner.dim()
+    fn dim(&self, py: Python<'_>) -> usize {
+        let inner = self.inner.read(py);
+        inner.dim()
     }
 
     /// A float64 copy of all points, shape [N, dim], in insertion order.
     fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let data = self.inner.points().to_vec();
-        to_numpy_2d(py, data, self.inner.len(), self.inner.dim())
+        let inner = self.inner.read(py);
+        let data = inner.points().to_vec();
+        to_numpy_2d(py, data, inner.len(), inner.dim())
     }
 
     /// For each query row: (index of the nearest point, Euclidean distance).
     fn nearest<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         queries: &Bound<'py, PyAny>,
     ) -> PyResult<IndicesAndDistances<'py>> {
-        let dim = self.inner.dim();
+        let mut inner = self.inner.write(py);
+        let dim = inner.dim();
         let queries = float_matrix::<f64>(queries, "queries", Some(dim), &format!("[M, {dim}]"))?;
-        let inner = &mut self.inner;
+        let inner = &mut *inner;
         let (indices, distances) = py.detach(|| inner.nearest(&queries.data))?;
         Ok((
             PyArray1::from_vec(py, to_i64(indices)),
@@ -121,14 +128,15 @@ impl SeenBuffer {
     /// with `chunks = k`, one per (Gaussian, chunk) of the authors' chunked maximum, shape [M, k].
     #[pyo3(signature = (means, stds, chunks = None))]
     fn argmax_log_prob<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         means: &Bound<'py, PyAny>,
         stds: &Bound<'py, PyAny>,
         chunks: Option<i64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let (means, stds, chunks) = self.gaussians(means, stds, chunks)?;
-        let inner = &mut self.inner;
+        let mut inner = self.inner.write(py);
+        let (means, stds, chunks) = Self::gaussians(inner.dim(), means, stds, chunks)?;
+        let inner = &mut *inner;
         let indices = py.detach(|| inner.argmax_log_prob(&means.data, &stds.data, chunks))?;
         Self::shaped(py, to_i64(indices), means.rows, chunks)
     }
@@ -137,23 +145,21 @@ impl SeenBuffer {
     /// one per (Gaussian, chunk), shape [M, k].
     #[pyo3(signature = (means, stds, chunks = None))]
     fn max_log_prob<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         means: &Bound<'py, PyAny>,
         stds: &Bound<'py, PyAny>,
         chunks: Option<i64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let (means, stds, chunks) = self.gaussians(means, stds, chunks)?;
-        let inner = &mut self.inner;
+        let mut inner = self.inner.write(py);
+        let (means, stds, chunks) = Self::gaussians(inner.dim(), means, stds, chunks)?;
+        let inner = &mut *inner;
         let values = py.detach(|| inner.max_log_prob(&means.data, &stds.data, chunks))?;
         Self::shaped(py, values, means.rows, chunks)
     }
 
-    fn __repr__(&self) -> String {
-        format!(
-            "SeenBuffer(dim={}, len={})",
-            self.inner.dim(),
-            self.inner.len()
-        )
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let inner = self.inner.read(py);
+        format!("SeenBuffer(dim={}, len={})", inner.dim(), inner.len())
     }
 }
