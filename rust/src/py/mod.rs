@@ -7,7 +7,7 @@ use crate::error::CoreError;
 
 pub mod convert;
 
-use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard, TryLockError};
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard, TryLockError, TryLockResult};
 
 /// The state of a Python-visible core object, shareable between Python threads: any number of read-only
 /// calls run at once, a call that changes the object runs alone. A caller that has to wait releases the GIL
@@ -22,25 +22,24 @@ impl<T> Shared<T> {
 
     /// Shared access for a read-only call.
     pub fn read(&self, py: Python<'_>) -> RwLockReadGuard<'_, T> {
-        loop {
-            match self.0.try_read() {
-                Ok(guard) => return guard,
-                // A panic inside the core while writing: the value is still whole (every core operation
-                // validates before it mutates), so keep serving it.
-                Err(TryLockError::Poisoned(poisoned)) => return poisoned.into_inner(),
-                Err(TryLockError::WouldBlock) => py.detach(std::thread::yield_now),
-            }
-        }
+        wait(py, || self.0.try_read())
     }
 
     /// Exclusive access for a call that changes the object.
     pub fn write(&self, py: Python<'_>) -> RwLockWriteGuard<'_, T> {
-        loop {
-            match self.0.try_write() {
-                Ok(guard) => return guard,
-                Err(TryLockError::Poisoned(poisoned)) => return poisoned.into_inner(),
-                Err(TryLockError::WouldBlock) => py.detach(std::thread::yield_now),
-            }
+        wait(py, || self.0.try_write())
+    }
+}
+
+/// Retry `try_lock` until it succeeds, releasing the GIL between tries so the holder can finish. A panic inside
+/// the core while it held the lock poisons it; the value is still whole (every core operation validates before
+/// it mutates), so it keeps being served.
+fn wait<G>(py: Python<'_>, try_lock: impl Fn() -> TryLockResult<G>) -> G {
+    loop {
+        match try_lock() {
+            Ok(guard) => return guard,
+            Err(TryLockError::Poisoned(poisoned)) => return poisoned.into_inner(),
+            Err(TryLockError::WouldBlock) => py.detach(std::thread::yield_now),
         }
     }
 }
