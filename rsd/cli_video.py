@@ -42,7 +42,6 @@ def run(args: argparse.Namespace) -> int:
     from rsd.config import ConfigError
     from rsd.results import PICTURES_DIR
     from rsd.runlog import RunDir, RunDirError
-    from rsd.video import record_skills
 
     try:
         run_dir = RunDir.open(args.run_dir)
@@ -51,9 +50,9 @@ def run(args: argparse.Namespace) -> int:
             out = run_dir.path / PICTURES_DIR / f"skills_epoch_{agent.epoch:06d}.mp4"
             with run_dir.lock("rsd video"):  # writes into the run folder
                 out.parent.mkdir(exist_ok=True)
-                path = _record(agent, out, args, record_skills)
+                path = _record(agent, out, args)
         else:
-            path = _record(agent, Path(args.out), args, record_skills)
+            path = _record(agent, Path(args.out), args)
     except (CheckpointError, ConfigError, RunDirError, ValueError) as e:
         print(f"rsd: error: {e}", file=sys.stderr)
         return 2
@@ -64,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _record(agent: Any, out: Path, args: argparse.Namespace, record: Any) -> Path:
-    return record(agent, out, skills=args.skills, steps=args.steps, deterministic=args.deterministic, seed=args.seed,
-                  size=args.size, fps=args.fps, every=args.every)
+def _record(agent: Any, out: Path, args: argparse.Namespace) -> Path:
+    from rsd.video import record_skills
+
+    return record_skills(agent, out, skills=args.skills, steps=args.steps, deterministic=args.deterministic,
+                         seed=args.seed, size=args.size, fps=args.fps, every=args.every)
