@@ -51,6 +51,7 @@ from rsd.results import (
     cover_column,
 )
 from rsd.runfiles import RunFileError, verify
+from rsd.stats import bootstrap_mean_ci, paired_test
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -532,13 +533,26 @@ def _with_empty_groups(stats: pl.DataFrame, runs: Runs, keys: list[str], grid: p
     return table.sort(on, nulls_last=True)
 
 
+def _mean_intervals(values: pl.DataFrame, keys: list[str], column: str = "cover") -> pl.DataFrame:
+    """Per group of ``keys``: ci_low / ci_high, the 95 % bootstrap interval of the mean (null below 2 runs)."""
+    rows = []
+    for group in values.group_by(keys, maintain_order=True).agg(pl.col(column)).iter_rows(named=True):
+        interval = bootstrap_mean_ci(group.pop(column))
+        rows.append({**group, "ci_low": interval.low if interval else None,
+                     "ci_high": interval.high if interval else None})
+    schema = {**{k: values.schema[k] for k in keys}, "ci_low": pl.Float64, "ci_high": pl.Float64}
+    return pl.DataFrame(rows, schema=schema)
+
+
 def _cover_summary(values: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
-    """mean, std, n_seeds and the range of evaluation steps per group of ``keys`` (``values``: cover, eval_steps)."""
+    """mean, std, n_seeds, the mean's bootstrap interval and the range of evaluation steps per group of
+    ``keys`` (``values``: cover, eval_steps)."""
     stats = _summary(values, keys, {"": "cover"})
+    stats = stats.join(_mean_intervals(values, keys), on=keys, how="left", nulls_equal=True)
     return stats.join(values.group_by(keys).agg(_eval_range()), on=keys, how="left", nulls_equal=True)
 
 
-_COVER_TABLE_COLUMNS = ("mean", "std", "n_seeds", "eval_steps_min", "eval_steps_max")
+_COVER_TABLE_COLUMNS = ("mean", "std", "ci_low", "ci_high", "n_seeds", "eval_steps_min", "eval_steps_max")
 
 
 def cover_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] = ("env", "method"),
@@ -567,6 +581,59 @@ def final_cover(runs: Runs, by: Sequence[str] = ("env", "method"), protocol: str
     values = _with_keys(last, runs, keys)
     table = _with_empty_groups(_cover_summary(values, keys), runs, keys, None)
     return table.select(pl.lit(None, dtype=pl.Int64).alias("steps"), *keys, *_COVER_TABLE_COLUMNS)
+
+
+def _group_label(row: dict[str, Any], keys: Sequence[str]) -> str:
+    return ", ".join(f"{row[k]}" for k in keys)
+
+
+def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] = ("env", "method"),
+                    protocol: str = "authors") -> pl.DataFrame:
+    """Every two groups of ``by`` compared seed by seed at each N env steps (CoverCoords, as in
+    :func:`cover_at_steps`): steps, env, a, b, n_pairs, mean_diff (a − b), ci_low, ci_high, p_value, wins,
+    losses.
+
+    Groups are compared within one env (when env is a key); a seed counts when both groups have a run of
+    it that reached N steps (a group with two runs of one seed is refused). mean_diff's interval is the
+    95 % bootstrap of the mean difference; p_value is the exact paired sign-flip permutation test
+    (:func:`rsd.stats.paired_test`). Pairs with no common seed are left out.
+    """
+    keys = _check_by(runs, by)
+    if "seed" in keys:
+        raise AnalysisError("a paired comparison pairs runs by seed: leave seed out of --by")
+    grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+    grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
+    values = _values_at(cover_points(runs, protocol), grid, runs)
+    values = values.join(runs.runs.select(RUN_KEY, "seed", *keys), on=RUN_KEY, how="inner")
+    twice = values.group_by(["steps", *keys, "seed"]).len().filter(pl.col("len") > 1)
+    if twice.height:
+        row = twice.row(0, named=True)
+        raise AnalysisError(
+            f"group {_group_label(row, keys)!r} has {row['len']} runs of seed {row['seed']}: a paired comparison "
+            "needs one run per seed (split them with --by, e.g. --by env,method,<the field that differs>)"
+        )
+    within = [k for k in keys if k == "env"]
+    labels = [k for k in keys if k != "env"] or keys
+    rows: list[dict[str, Any]] = []
+    for (n_steps, *env), part in values.group_by(["steps", *within], maintain_order=True):
+        groups = {}
+        for group_key, members in part.group_by(labels, maintain_order=True):
+            label = ", ".join(str(v) for v in group_key)
+            groups[label] = dict(zip(members["seed"].to_list(), members["cover"].to_list(), strict=True))
+        names = sorted(groups)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                seeds = sorted(set(groups[a]) & set(groups[b]))
+                if not seeds:
+                    continue
+                test = paired_test([groups[a][s] for s in seeds], [groups[b][s] for s in seeds])
+                rows.append({"steps": n_steps, "env": env[0] if env else None, "a": a, "b": b, **test._asdict()})
+    schema = {"steps": pl.Int64, "env": pl.String, "a": pl.String, "b": pl.String, "n_pairs": pl.Int64,
+              "mean_diff": pl.Float64, "ci_low": pl.Float64, "ci_high": pl.Float64, "p_value": pl.Float64,
+              "wins": pl.Int64, "losses": pl.Int64}
+    table = pl.DataFrame(rows, schema=schema)
+    return table.with_columns(pl.col("ci_low").fill_nan(None), pl.col("ci_high").fill_nan(None)).sort(
+        "steps", "env", "a", "b", nulls_last=True)
 
 
 def _as_steps(value: int | float) -> int:

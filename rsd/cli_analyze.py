@@ -27,7 +27,7 @@ EXIT_USAGE = 2
 FORMATS = ("table", "csv", "markdown")
 #: The tables `--table` can pick. By default: cover and zero-shot (eval-cover mostly repeats the cover table:
 #: the periodic evaluation writes both; it differs after `rsd eval` re-evaluations or for the metra protocol).
-TABLES = ("cover", "zero-shot", "eval-cover", "curves", "runs")
+TABLES = ("cover", "paired", "zero-shot", "eval-cover", "curves", "runs")
 DEFAULT_TABLES = ("cover", "zero-shot")
 #: Same values as rsd.analysis.ALIGN_RULES (kept here so that building the parser does not import polars).
 ALIGN_RULES = ("exact", "carry")
@@ -43,7 +43,10 @@ eval.parquet is written by the periodic evaluation of `rsd train` and by `rsd ev
 
 tables (--table):
   cover       CoverCoords of the periodic evaluation (metrics.parquet): the last evaluation of each run,
-              or with --at-steps the last evaluation at or before each N, counting runs trained to >= N
+              or with --at-steps the last evaluation at or before each N, counting runs trained to >= N;
+              with the 95 % bootstrap interval of the mean
+  paired      with --at-steps: every two groups compared seed by seed (same env): mean difference a - b,
+              its 95 % bootstrap interval, the exact paired sign-flip test's p, seeds won / lost
   zero-shot   Table 1: FD (mean final distance) and AR (mean success) per protocol and success rule,
               from the latest evaluation in each run's eval.parquet
   eval-cover  CoverCoords from eval.parquet: distinct (cell_x, cell_y) per evaluation, latest per run
@@ -56,6 +59,7 @@ examples:
   rsd analyze runs/                                   # every run folder below runs/
   rsd analyze 'runs/pointmaze-large__*' --at-steps 1e6 2e6 --format markdown
   rsd analyze runs/ --by env,method,kl_mode --plot coverage.png
+  rsd analyze runs/ --at-steps 576000 --table cover,paired   # RSD vs METRA, paired by seed
   rsd analyze runs/ --table curves --format csv > curves.csv
 
 Give RUN_DIR… before --at-steps (which takes several values).
@@ -145,6 +149,13 @@ def fmt_pm(mean: float | None, std: float | None, digits: int) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
+def fmt_interval(low: float | None, high: float | None, digits: int) -> str:
+    """``[low, high]``; ``–`` when undefined (fewer than two runs)."""
+    if low is None or high is None or math.isnan(low) or math.isnan(high):
+        return "–"
+    return f"[{low:.{digits}f}, {high:.{digits}f}]"
+
+
 def fmt_steps(value: int | None) -> str:
     return "–" if value is None else f"{value:,}"
 
@@ -199,6 +210,7 @@ def _cover_table(runs: Runs, args: argparse.Namespace) -> Table:
         keys = list(args.by)
     cells = {
         "CoverCoords": lambda r: fmt_pm(r["mean"], r["std"], 1),
+        "95 % CI": lambda r: fmt_interval(r["ci_low"], r["ci_high"], 1),
         "n": lambda r: str(r["n_seeds"]),
         "evaluated at": lambda r: fmt_range(r["eval_steps_min"], r["eval_steps_max"]),
     }
@@ -207,6 +219,24 @@ def _cover_table(runs: Runs, args: argparse.Namespace) -> Table:
         rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
         right.add(0)
     return Table("cover", title, data, headers, rows, right)
+
+
+def _paired_table(runs: Runs, args: argparse.Namespace) -> Table:
+    from rsd import analysis
+
+    data = analysis.paired_at_steps(runs, args.at_steps, args.by, args.protocol)
+    cells = {
+        "a - b": lambda r: f"{r['mean_diff']:+.1f}",
+        "95 % CI": lambda r: fmt_interval(r["ci_low"], r["ci_high"], 1),
+        "p (paired)": lambda r: f"{r['p_value']:.3f}",
+        "seeds a > b / a < b / pairs": lambda r: f"{r['wins']} / {r['losses']} / {r['n_pairs']}",
+    }
+    headers, rows, right = _shown(data, ["steps", "env", "a", "b"], cells)
+    rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
+    right.add(0)
+    title = (f"CoverCoords ({args.protocol} protocol), groups compared seed by seed: mean difference, bootstrap "
+             "interval, exact sign-flip test")
+    return Table("paired", title, data, headers, rows, right)
 
 
 def _zero_shot_table(runs: Runs, args: argparse.Namespace) -> Table:
@@ -272,6 +302,7 @@ def _runs_table(runs: Runs, args: argparse.Namespace) -> Table:
 
 _BUILDERS: dict[str, Callable[[Runs, argparse.Namespace], Table]] = {
     "cover": _cover_table,
+    "paired": _paired_table,
     "zero-shot": _zero_shot_table,
     "eval-cover": _eval_cover_table,
     "curves": _curves_table,
@@ -290,9 +321,15 @@ def build_tables(runs: Runs, args: argparse.Namespace, note: Callable[[str], Non
         left_out = f"{' and '.join(from_evals)} table{'s' if len(from_evals) > 1 else ''}"
         note(f"no run has {EVAL_FILE} (written by the periodic evaluation and `rsd eval`); {left_out} skipped")
         names = [n for n in names if n not in _EVAL_TABLES]
+    if "paired" in names and not args.at_steps:
+        note("the paired table compares runs at equal env steps: give --at-steps N; paired table skipped")
+        names.remove("paired")
     tables = []
     for name in names:
         table = _BUILDERS[name](runs, args)
+        if table.data.height == 0 and name == "paired":
+            note("no two groups share a seed at the given steps; paired table skipped")
+            continue
         if table.data.height == 0:
             task = "zero-shot (task 'goal')" if name == "zero-shot" else "CoverCoords (task 'cover')"
             note(f"{EVAL_FILE} holds no {task} rows; {name} table skipped")

@@ -9,7 +9,7 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from rsd import cli
+from rsd import cli, stats
 
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 
@@ -38,12 +38,13 @@ def test_default_table_is_aligned_text_with_mean_and_std(runs_dir, capsys):
     assert code == 0
     lines = out.splitlines()
     assert lines[0].startswith("CoverCoords (authors protocol), last evaluation of each run")
-    assert lines[1].split() == ["env", "method", "CoverCoords", "n", "evaluated", "at"]
+    assert lines[1].split() == ["env", "method", "CoverCoords", "95", "%", "CI", "n", "evaluated", "at"]
     assert set(lines[2]) <= {"-", " "}
     row = next(line for line in lines if "pointmaze-large" in line and "rsd" in line)
-    assert row.split() == ["pointmaze-large", "rsd", "8.0", "±", "2.8", "2", "4,000"]  # mean 8, std √8
+    # mean 8, std √8; the bootstrap means of (6, 10) are 6, 8 or 10
+    assert row.split() == ["pointmaze-large", "rsd", "8.0", "±", "2.8", "[6.0,", "10.0]", "2", "4,000"]
     metra = next(line for line in lines if "metra" in line)
-    assert metra.split() == ["pointmaze-large", "metra", "5.0", "1", "4,000"]  # one seed: no ± std
+    assert metra.split() == ["pointmaze-large", "metra", "5.0", "–", "1", "4,000"]  # one seed: no std, no CI
     # Columns line up: every data row is as wide as the header rule.
     assert len({len(line) for line in lines[1:] if line.strip()}) <= 2
     assert "rsd analyze: 4 runs" in err
@@ -55,7 +56,7 @@ def test_at_steps_accepts_1e6_style_numbers_and_commas(runs_dir, capsys):
     assert code == 0
     data = [line.split() for line in out.splitlines()[3:] if line.strip()]
     assert [r[0] for r in data] == ["2,000"] * 3 + ["3,000"] * 3 + ["4,000"] * 3
-    assert ["3,000", "pointmaze-large", "rsd", "5.0", "±", "1.4", "2", "2,000"] in data
+    assert ["3,000", "pointmaze-large", "rsd", "5.0", "±", "1.4", "[4.0,", "6.0]", "2", "2,000"] in data
 
 
 def test_csv_of_one_table_is_plain_csv(runs_dir, capsys):
@@ -82,9 +83,21 @@ def test_markdown_tables(runs_dir, capsys):
     assert code == 0
     lines = out.splitlines()
     assert lines[0].startswith("### CoverCoords")
-    assert lines[2] == "| method | CoverCoords | n | evaluated at |"
-    assert lines[3] == "|:---|---:|---:|---:|"
-    assert "| rsd | 6.3 ± 3.5 | 3 | 4,000 |" in lines  # (6 + 10 + 3) / 3, std of (6, 10, 3)
+    assert lines[2] == "| method | CoverCoords | 95 % CI | n | evaluated at |"
+    assert lines[3] == "|:---|---:|---:|---:|---:|"
+    low, high = stats.bootstrap_mean_ci([6.0, 10.0, 3.0])
+    # (6 + 10 + 3) / 3, std of (6, 10, 3)
+    assert f"| rsd | 6.3 ± 3.5 | [{low:.1f}, {high:.1f}] | 3 | 4,000 |" in lines
+
+
+def test_paired_table_needs_at_steps_and_compares_by_seed(runs_dir, capsys):
+    code, out, err = analyze(capsys, runs_dir, "--table", "paired")
+    assert code == 0 and "give --at-steps" in err
+    code, out, err = analyze(capsys, runs_dir, "--table", "paired", "--at-steps", "4000", "--format", "csv")
+    assert code == 0
+    header, row = out.splitlines()[:2]
+    assert header.startswith("steps,env,a,b,n_pairs,mean_diff")
+    assert row.startswith("4000,pointmaze-large,metra,rsd,1,-1.0,,,1.0,0,1")  # seed 0 only: 5 vs 6
 
 
 def test_zero_shot_and_eval_cover_tables_with_eval_parquet(tmp_path, capsys):

@@ -202,3 +202,32 @@ def test_runs_overview_shows_progress_and_latest_cover(tmp_path):
     table = analysis.runs_overview(analysis.load_runs([tmp_path]))
     assert table.select("seed", "epochs", "last_env_steps", "complete", "last_cover").rows() == [
         (0, 4, 4000, True, 8.0), (1, 3, 3000, False, 6.0), (2, 1, 1000, False, None)]
+
+
+def test_cover_table_gives_a_bootstrap_interval_of_the_mean(three_seeds):
+    table = analysis.cover_at_steps(three_seeds, [6000])
+    rsd = rows(table, method="rsd")[0]
+    assert 6.0 <= rsd["ci_low"] < rsd["mean"] < rsd["ci_high"] <= 10.0
+    metra = rows(table, method="metra")[0]
+    assert metra["ci_low"] is None and metra["ci_high"] is None  # one seed: no interval
+
+
+def test_paired_table_compares_groups_seed_by_seed(tmp_path):
+    for seed, (a, b) in enumerate([(10.0, 7.0), (12.0, 8.0), (9.0, 9.5)]):
+        write_run(tmp_path, method="rsd", seed=seed, covers={1: a})
+        write_run(tmp_path, method="metra", seed=seed, covers={1: b})
+    write_run(tmp_path, method="metra", seed=7, covers={1: 100.0})  # no rsd partner: not paired
+    table = analysis.paired_at_steps(analysis.load_runs([tmp_path]), [2000])
+    [row] = table.to_dicts()
+    assert (row["a"], row["b"], row["n_pairs"]) == ("metra", "rsd", 3)
+    assert row["mean_diff"] == pytest.approx(np.mean([7 - 10, 8 - 12, 9.5 - 9]))
+    assert (row["wins"], row["losses"]) == (1, 2)
+    assert row["p_value"] == pytest.approx(4 / 8)  # patterns with |mean| >= 2.17: ±(3, 4, ±0.5), 4 of 8
+
+
+def test_paired_table_refuses_two_runs_of_one_seed_in_a_group(tmp_path):
+    write_run(tmp_path, method="rsd", seed=0, covers={1: 1.0})
+    write_run(tmp_path, method="rsd", seed=0, covers={1: 2.0}, name="pointmaze-large__rsd__0__20260101-000001")
+    write_run(tmp_path, method="metra", seed=0, covers={1: 3.0})
+    with pytest.raises(analysis.AnalysisError, match="one run per seed"):
+        analysis.paired_at_steps(analysis.load_runs([tmp_path]), [2000])
