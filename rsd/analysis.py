@@ -540,7 +540,7 @@ def _mean_intervals(values: pl.DataFrame, keys: list[str], column: str = "cover"
         interval = bootstrap_mean_ci(group.pop(column))
         rows.append({**group, "ci_low": interval.low if interval else None,
                      "ci_high": interval.high if interval else None})
-    schema = {**{k: values.schema[k] for k in keys}, "ci_low": pl.Float64, "ci_high": pl.Float64}
+    schema: dict[str, Any] = {**{k: values.schema[k] for k in keys}, "ci_low": pl.Float64, "ci_high": pl.Float64}
     return pl.DataFrame(rows, schema=schema)
 
 
