@@ -40,6 +40,7 @@ KL_MODES: tuple[str, ...] = ("authors", "mc")
 CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")
 STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
 EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
+BASELINE_SETTINGS: tuple[str, ...] = ("shared", "own")
 
 # Until `rsd.envs` is importable on every branch (it lands on main with the envs work), validation
 # falls back to this list; the names are the ones `rsd.envs.ENV_NAMES` defines.
@@ -137,7 +138,10 @@ class TrainConfig:
     lr_policy: float = _f(1e-4, "Adam lr of the policy π (docs/reference.md §2)", "updates")
     lr_q: float = _f(1e-4, "Adam lr of the twin Q (docs/reference.md §2)", "updates")
     lr_alpha: float = _f(1e-4, "Adam lr of log α (docs/reference.md §2, §6.2)", "updates")
-    lr_phi: float = _f(1e-3, "Adam lr of the encoder φ (docs/reference.md §2, §15.1: r2/paper 1e-3)", "updates")
+    lr_phi: float = _f(
+        0.0, "Adam lr of the encoder φ (DADS: of its skill dynamics); 0 = auto: 1e-3 (RSD's code, docs/reference.md "
+        "§2, §15.1), for the baselines 1e-3 with baseline_settings=shared and 1e-4 (METRA's code) with own", "updates"
+    )
     lr_dual: float = _f(1e-4, "Adam lr of log λ (docs/reference.md §5.1)", "updates")
     gamma: float = _f(0.99, "discount γ (docs/reference.md §6.2)", "updates")
     tau: float = _f(0.005, "Polyak rate of the target Qs (docs/reference.md §6.2)", "updates")
@@ -153,6 +157,10 @@ class TrainConfig:
 
     # --- rsd representation / reward ---
     repr_max_step: int = _f(300, "k: reward clip ±k/T before the ×T scaling (docs/reference.md §6.1)", "rsd")
+    repr_step_scale: float = _f(
+        1.0, "c: the constraint bounds one step of ψ by c/T and the reward's unit δ is c/T (docs/reference.md §5, "
+        "§6.1: c = 1)", "rsd"
+    )
     centring_weight: float = _f(1.0, "weight of the start-state centring term −‖ψ(s₀)‖ (docs/reference.md §5, §15.14)", "rsd")
 
     # --- rsd skill generator ---
@@ -176,6 +184,10 @@ class TrainConfig:
     explore_type: str = _f("generator", "skills after buffer-ready: generator | uniform U[-1,1]^d (docs/reference.md §7.4)", "generator")
 
     # --- baselines ---
+    baseline_settings: str = _f(
+        "shared", "shared: METRA, LSD, DIAYN and DADS learn with RSD's settings; own: with METRA's code's values "
+        "where they differ (φ lr 1e-4; docs/reference.md §9.3)", "baselines"
+    )
     dads_alt_skills: int = _f(100, "L: alternative skills in the DADS reward (docs/reference.md §9.2)", "baselines")
     lsd_spectral_norm: bool = _f(True, "spectral norm on every linear layer of LSD's φ (docs/reference.md §9.2)", "baselines")
 
@@ -205,6 +217,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "stage_rule": STAGE_RULES,
     "explore_type": EXPLORE_TYPES,
     "eval_success_rule": SUCCESS_RULES,
+    "baseline_settings": BASELINE_SETTINGS,
 }
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
@@ -255,15 +268,19 @@ def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-
 
 
 #: The value of each field that means "auto" (resolved by :func:`auto_value`).
-AUTO_MARKERS: dict[str, Any] = {"skill_dim": 0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0}
+AUTO_MARKERS: dict[str, Any] = {"skill_dim": 0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0, "lr_phi": 0.0}
+#: φ's learning rate in RSD's code (all methods there) and in METRA's code (its common_lr).
+RSD_CODE_LR_PHI = 1e-3
+METRA_CODE_LR_PHI = 1e-4
 
 
-def auto_value(name: str, method: str, env: str) -> Any:
+def auto_value(name: str, method: str, env: str, baseline_settings: str = "shared") -> Any:
     """The value an "auto" field takes for ``method`` on ``env`` — the one place these rules live.
 
     skill_dim: 2 on pointmaze, 4 on the ant envs (docs/reference.md §14, §15.2). grad_clip_norm: 3 for RSD,
     off (0) for the baselines (docs/reference.md §2). dual_lambda_init: 30 for METRA (METRA's main), 20
-    otherwise (RSD's main; LSD, DIAYN and DADS have no dual variable).
+    otherwise (RSD's main; LSD, DIAYN and DADS have no dual variable). lr_phi: 1e-3, or 1e-4 for a baseline
+    with ``baseline_settings`` = own (docs/reference.md §9.3).
     """
     if name == "skill_dim":
         if env.startswith("pointmaze"):
@@ -275,16 +292,18 @@ def auto_value(name: str, method: str, env: str) -> Any:
         return 3.0 if method == "rsd" else 0.0
     if name == "dual_lambda_init":
         return 30.0 if method == "metra" else 20.0
+    if name == "lr_phi":
+        return METRA_CODE_LR_PHI if method != "rsd" and baseline_settings == "own" else RSD_CODE_LR_PHI
     raise KeyError(f"{name!r} has no auto value")
 
 
 def resolve(cfg: TrainConfig) -> TrainConfig:
-    """A copy with the auto values filled in: skill_dim, grad_clip_norm, dual_lambda_init (idempotent)."""
+    """A copy with the auto values filled in: skill_dim, grad_clip_norm, dual_lambda_init, lr_phi (idempotent)."""
     changes = {}
     for name, marker in AUTO_MARKERS.items():
         if getattr(cfg, name) == marker:
             try:
-                changes[name] = auto_value(name, cfg.method, cfg.env)
+                changes[name] = auto_value(name, cfg.method, cfg.env, cfg.baseline_settings)
             except ConfigError:
                 pass  # an unknown env: left as is, for validate() to name the env
     return dataclasses.replace(cfg, **changes)
@@ -321,7 +340,7 @@ _POSITIVE_INTS = (
     "dads_alt_skills",
 )
 _NON_NEGATIVE_INTS = ("seed", "eval_every", "torch_threads")
-_POSITIVE_FLOATS = ("lr_policy", "lr_q", "lr_alpha", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
+_POSITIVE_FLOATS = ("repr_step_scale", "lr_policy", "lr_q", "lr_alpha", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
 _NON_NEGATIVE_FLOATS = (
     "dual_slack",
     "centring_weight",
@@ -599,7 +618,7 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 #: Fields added after runs were already being written, with the value that reproduces what such a run did:
 #: :func:`from_dict` reads a config without the field with it, and the field enters :func:`config_hash` only
 #: when it differs from it, so a run folder written before the field existed keeps its hash and behaviour.
-LEGACY_VALUES: dict[str, Any] = {"bf16_paired_phi": False}
+LEGACY_VALUES: dict[str, Any] = {"bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared"}
 
 
 #: Switches that only act under precision bf16, and the value an fp32 run hashes them as, so an fp32 run's hash

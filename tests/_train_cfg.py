@@ -38,9 +38,11 @@ DEFAULTS: dict[str, Any] = dict(
     dual_lambda_init=0.0,
     dual_slack=1e-3,
     repr_max_step=300,
+    repr_step_scale=1.0,
     centring_weight=1.0,
     dads_alt_skills=100,
     lsd_spectral_norm=True,
+    baseline_settings="shared",
 )
 
 OBS_DIM = 5
@@ -56,7 +58,7 @@ def make_cfg(**overrides: Any) -> SimpleNamespace:
     values = DEFAULTS | overrides
     for name, marker in AUTO_MARKERS.items():
         if values[name] == marker:
-            values[name] = auto_value(name, values["method"], values["env"])
+            values[name] = auto_value(name, values["method"], values["env"], values["baseline_settings"])
     return SimpleNamespace(**values)
 
 

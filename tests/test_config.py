@@ -23,17 +23,17 @@ DESIGN_FIELDS = {
     "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
     "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0),
-    "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 1e-3),
+    "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 0.0),
     "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
     "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, -1.0), "dual_lambda_init": (float, 0.0),
-    "dual_slack": (float, 1e-3), "repr_max_step": (int, 300), "centring_weight": (float, 1.0),
+    "dual_slack": (float, 1e-3), "repr_max_step": (int, 300), "repr_step_scale": (float, 1.0), "centring_weight": (float, 1.0),
     "gen_lr": (float, 3e-2), "gen_steps": (int, 100), "gen_init_std": (float, 0.3), "gen_std_min": (float, 0.1),
     "gen_std_max": (float, 0.5), "gen_grad_clip": (float, 3.0), "gen_value_samples": (int, 3),
     "gen_kl_weight": (float, 10.0), "gen_conf_weight": (float, 3.0), "population_size": (int, 20),
     "stage_repeat": (int, 3), "dedup_threshold": (float, 0.1), "min_weight_factor": (float, 0.1),
     "kl_mode": (str, "authors"), "confidence_mode": (str, "chunked"), "stage_rule": (str, "authors"),
     "fixed_stage_epochs": (int, 50), "explore_type": (str, "generator"), "dads_alt_skills": (int, 100),
-    "lsd_spectral_norm": (bool, True),
+    "lsd_spectral_norm": (bool, True), "baseline_settings": (str, "shared"),
 }
 RUN_LENGTH_FIELDS = {"total_env_steps", "checkpoint_every", "eval_every"}
 
@@ -73,7 +73,7 @@ def test_presets_differ_where_documented():
         "checkpoint_every": (100, 20),
         "eval_every": (500, 50),
     }
-    assert authors.lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # docs/reference.md §14 / §15.1
+    assert C.resolve(authors).lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # docs/reference.md §14 / §15.1
 
 
 def test_paper_preset_pointmaze_skill_dim_is_two():
@@ -133,7 +133,9 @@ def test_every_preset_method_env_validates():
         ({"explore_type": "random"}, "explore_type must be one of generator, uniform"),
         ({"batch_size": 0}, "batch_size must be > 0"),
         ({"hidden_dim": -3}, "hidden_dim must be > 0"),
-        ({"lr_phi": 0.0}, "lr_phi must be > 0"),
+        ({"lr_phi": -1e-3}, "lr_phi must be > 0"),
+        ({"repr_step_scale": 0.0}, "repr_step_scale must be > 0"),
+        ({"baseline_settings": "theirs"}, "baseline_settings must be one of shared, own"),
         ({"seed": -1}, "seed must be >= 0"),
         ({"eval_every": -1}, "eval_every must be >= 0"),
         ({"gamma": 1.0}, r"gamma must be in \[0, 1\)"),

@@ -50,3 +50,16 @@ def test_an_unresolved_config_is_refused():
     with pytest.raises(ValueError, match="grad_clip_norm is still 'auto'"):
         SAC(raw, OBS_DIM, SKILL_DIM, ACTION_DIM, "cpu")
     assert resolved(SimpleNamespace(grad_clip_norm=0.0), "grad_clip_norm") == 0.0
+
+
+@pytest.mark.parametrize("method", ["metra", "lsd", "diayn", "dads"])
+def test_baselines_learn_phi_at_their_own_authors_rate_only_when_asked(method):
+    assert resolve(make_config("cpu", method, "pointmaze-large")).lr_phi == 1e-3  # shared with RSD
+    own = resolve(make_config("cpu", method, "pointmaze-large", baseline_settings="own"))
+    assert own.lr_phi == 1e-4  # METRA's code: common_lr
+    explicit = resolve(make_config("cpu", method, "pointmaze-large", baseline_settings="own", lr_phi=3e-4))
+    assert explicit.lr_phi == 3e-4
+
+
+def test_rsd_ignores_baseline_settings():
+    assert resolve(make_config("cpu", "rsd", "pointmaze-large", baseline_settings="own")).lr_phi == 1e-3

@@ -16,6 +16,7 @@ import torch
 from torch import Tensor, nn
 
 from rsd.batch import Batch
+from rsd.config import resolved
 from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
 from rsd.nets import MLP, Encoder
 
@@ -75,7 +76,7 @@ class DADS(Method):
         )
         self.sd_params = list(self.skill_dynamics.parameters())
         # The authors give the skill dynamics the φ learning rate (--lr_te).
-        self.optimizers["skill_dynamics"] = adam(self.sd_params, cfg.lr_phi)
+        self.optimizers["skill_dynamics"] = adam(self.sd_params, resolved(cfg, "lr_phi"))
         self.n_alt = int(cfg.dads_alt_skills)
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:

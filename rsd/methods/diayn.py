@@ -9,6 +9,7 @@ import torch
 from torch import Tensor
 
 from rsd.batch import Batch
+from rsd.config import resolved
 from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
 from rsd.nets import Encoder, diagonal_normal_log_prob
 
@@ -25,7 +26,7 @@ class DIAYN(Method):
             "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
         )
         self.phi_params = list(self.encoder.parameters())
-        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+        self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return gaussian_skills(n, self.skill_dim, rng)

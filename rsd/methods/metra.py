@@ -50,7 +50,7 @@ class METRA(Method):
             Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers, spectral_norm=self.spectral_norm),
         )
         self.phi_params = list(self.encoder.parameters())
-        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+        self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))
         if self.dual_constraint:
             self.dual: Scalar = self._register("dual", Scalar(float(resolved(cfg, "dual_lambda_init"))))
             self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)

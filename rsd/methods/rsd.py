@@ -29,19 +29,21 @@ def psi(phi: Tensor, max_path_length: int) -> Tensor:
 
 
 def rsd_phi_terms(
-    psi_s: Tensor, psi_next: Tensor, psi_0: Tensor, skills: Tensor, max_path_length: int, dual_slack: float
+    psi_s: Tensor, psi_next: Tensor, psi_0: Tensor, skills: Tensor, max_path_length: int, dual_slack: float,
+    step_scale: float = 1.0,
 ) -> dict[str, Tensor]:
     """Per-transition terms of the φ objective (docs/reference.md §5), each [B].
 
     ``direction``: (ψ_s′ − ψ_s)·u with u = (z − ψ_s)/(‖z − ψ_s‖ + 1e-8) computed from a *detached* ψ_s;
-    ``constraint``: min(1/T − ‖ψ_s − ψ_s′‖, ε/T); ``centring``: −‖ψ_0‖.
+    ``constraint``: min(c/T − ‖ψ_s − ψ_s′‖, ε/T) with c = ``step_scale`` (1 in the paper and the authors'
+    code); ``centring``: −‖ψ_0‖.
     """
     to_goal = skills - psi_s.detach()
     u = to_goal / (torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True) + DIRECTION_EPS)
     step = psi_next - psi_s
     direction = (step * u).sum(dim=-1)
     step_len = torch.linalg.vector_norm(step, dim=-1)
-    constraint = torch.clamp(1.0 / max_path_length - step_len, max=dual_slack / max_path_length)
+    constraint = torch.clamp(step_scale / max_path_length - step_len, max=dual_slack / max_path_length)
     centring = -torch.linalg.vector_norm(psi_0, dim=-1)
     return {"direction": direction, "constraint": constraint, "centring": centring, "step_len": step_len}
 
@@ -53,10 +55,11 @@ def rsd_phi_objective(terms: dict[str, Tensor], lam: Tensor, centring_weight: fl
 
 
 def rsd_reward(
-    psi_s: Tensor, psi_next: Tensor, skills: Tensor, max_path_length: int, max_step: int
+    psi_s: Tensor, psi_next: Tensor, skills: Tensor, max_path_length: int, max_step: int, step_scale: float = 1.0
 ) -> Tensor:
-    """r = (1/δ)·clip(‖z − ψ_s‖ − ‖z − ψ_s′‖, −kδ, kδ), δ = 1/T (docs/reference.md §6.1), [B]."""
-    delta = 1.0 / max_path_length
+    """r = (1/δ)·clip(‖z − ψ_s‖ − ‖z − ψ_s′‖, −kδ, kδ), δ = c/T, c = ``step_scale`` (1 in docs/reference.md
+    §6.1), [B]: δ is the constraint's step, so a step at the bound earns reward 1 whatever c is."""
+    delta = step_scale / max_path_length
     progress = torch.linalg.vector_norm(skills - psi_s, dim=-1) - torch.linalg.vector_norm(
         skills - psi_next, dim=-1
     )
@@ -75,7 +78,7 @@ class RSD(Method):
         self.dual: Scalar = self._register("dual", Scalar(float(resolved(cfg, "dual_lambda_init"))))
         # Only the mean network is trained; the std net never gets a gradient (docs/reference.md §2).
         self.phi_params = list(self.encoder.parameters())
-        self.optimizers["phi"] = adam(self.phi_params, cfg.lr_phi)
+        self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))
         self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -92,7 +95,9 @@ class RSD(Method):
         with self.autocast():
             phi_s, phi_next, phi_0 = self.encoder.mean_pair(batch.obs, batch.next_obs, batch.s0, self.paired())
         psi_s, psi_next, psi_0 = (psi(p, cfg.max_path_length) for p in (phi_s, phi_next, phi_0))
-        terms = rsd_phi_terms(psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack)
+        terms = rsd_phi_terms(
+            psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack, cfg.repr_step_scale
+        )
         lam = self.dual.value()
         loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)
         gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
@@ -116,7 +121,9 @@ class RSD(Method):
         with self.autocast():
             phi_s, phi_next = self.encoder.mean_pair(batch.obs, batch.next_obs, paired=self.paired())
         t = self.cfg.max_path_length
-        return rsd_reward(psi(phi_s, t), psi(phi_next, t), batch.skills, t, self.cfg.repr_max_step)
+        return rsd_reward(
+            psi(phi_s, t), psi(phi_next, t), batch.skills, t, self.cfg.repr_max_step, self.cfg.repr_step_scale
+        )
 
     @torch.no_grad()
     def represent(self, obs: Tensor) -> Tensor:
