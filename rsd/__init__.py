@@ -25,7 +25,7 @@ def train(config, resume_dir=None):  # type: ignore[no-untyped-def]
 
     The CLI's `rsd train` is a thin layer over this. Imported lazily so that `import rsd` stays light.
     """
-    from rsd.trainer import train as _train
+    from rsd.training.trainer import train as _train
 
     return _train(config, resume_dir)
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rsd.checkpoint import (
+from rsd.storage.checkpoint import (
     CheckpointError,
     checkpoint_epoch,
     checkpoint_name,
@@ -28,7 +28,7 @@ from rsd.checkpoint import (
     load_checkpoint,
 )
 from rsd.config import TrainConfig
-from rsd.runlog import RunDir
+from rsd.storage.runlog import RunDir
 from rsd.seeds import GENERATOR_STREAM, stream_seed
 
 
@@ -38,7 +38,7 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     Built in this order (the method's networks, then SAC's, then the generator), which fixes what each
     draws from torch's RNG: a run's initial weights depend on it.
     """
-    from rsd.generator import SkillGenerator
+    from rsd.methods.generator import SkillGenerator
     from rsd.methods import make_method
     from rsd.sac import SAC
 
@@ -181,7 +181,7 @@ class Agent:
         ``rsd`` ψ(φ(s_g)); ``metra-d`` / ``lsd-d`` normalize(φ(s_g) − φ(s)), meant to be recomputed every step
         (call it again with the current ``obs``; ``-f`` is the same computed once at the start); ``diayn``
         q(z | s_g); ``dads`` the best of 1,000 candidates for the goal direction."""
-        from rsd.zeroshot import goal_skills, variants_for
+        from rsd.evaluation.zeroshot import goal_skills, variants_for
 
         variants = variants_for(self.config.method)
         variant = variant or variants[0]

@@ -30,7 +30,7 @@ import typing
 from dataclasses import dataclass
 from typing import Any
 
-from rsd.results import COVER_PROTOCOLS, SUCCESS_RULES
+from rsd.storage.results import COVER_PROTOCOLS, SUCCESS_RULES
 
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
 PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")

@@ -116,7 +116,7 @@ class SAC:
         return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
 
     def __call__(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
-        """:meth:`act`, so that a SAC is an ``rsd.collect.Policy``."""
+        """:meth:`act`, so that a SAC is an ``rsd.training.collect.Policy``."""
         return self.act(obs, skills, deterministic)
 
     def update(self, batch: Batch, rewards: Tensor) -> dict[str, float]:

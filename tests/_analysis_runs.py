@@ -1,8 +1,8 @@
 """Synthetic run folders for the `rsd analyze` tests, written the way the trainer and `rsd eval` write them.
 
 config.json has the shape ``RunDir.create`` gives it (versions, config hash, creation time, the full resolved
-config), metrics.parquet is written by ``rsd.runlog.MetricsLog`` (so its types are the trainer's), and
-eval.parquet follows ``rsd.results.eval_schema``. Nothing here imports torch.
+config), metrics.parquet is written by ``rsd.storage.runlog.MetricsLog`` (so its types are the trainer's), and
+eval.parquet follows ``rsd.storage.results.eval_schema``. Nothing here imports torch.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from typing import Any
 import polars as pl
 
 from rsd import config as config_mod
-from rsd.results import cover_column, eval_schema
-from rsd.runlog import MetricsLog, atomic_write_json, run_name
+from rsd.storage.results import cover_column, eval_schema
+from rsd.storage.runlog import MetricsLog, atomic_write_json, run_name
 
 STEPS_PER_EPOCH = 1_000
 
@@ -80,7 +80,7 @@ def write_run(root: Path, env: str = "pointmaze-large", method: str = "rsd", see
 
 
 def _eval_frame(rows: list[dict[str, Any]]) -> pl.DataFrame:
-    schema: Any = eval_schema()  # typed dict[str, object] in rsd.results to keep polars out of its imports
+    schema: Any = eval_schema()  # typed dict[str, object] in rsd.storage.results to keep polars out of its imports
     return pl.DataFrame(rows, schema=schema)
 
 

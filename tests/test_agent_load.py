@@ -8,9 +8,9 @@ import pytest
 import torch
 
 import rsd
-from rsd.checkpoint import CheckpointError
-from rsd.runlog import RunDirError
-from rsd.trainer import train
+from rsd.storage.checkpoint import CheckpointError
+from rsd.storage.runlog import RunDirError
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 

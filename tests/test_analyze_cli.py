@@ -9,7 +9,8 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from rsd import cli, stats
+from rsd import cli
+from rsd.analysis import stats
 
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 
@@ -193,7 +194,7 @@ def test_a_config_field_missing_from_old_runs_is_an_error_not_a_crash(tmp_path, 
 def test_analysis_and_the_command_never_import_torch(runs_dir, tmp_path):
     script = f"""
 import sys
-import rsd.analysis, rsd.cli_analyze
+import rsd.analysis, rsd.cli.analyze
 assert "torch" not in sys.modules, "import rsd.analysis pulled in torch"
 from rsd import cli
 code = cli.main(["analyze", {str(runs_dir)!r}, "--table", "cover,curves,runs,zero-shot",

@@ -6,8 +6,8 @@ import polars as pl
 import pytest
 
 from rsd import analysis
-from rsd.results import cover_column
-from rsd.runfiles import sidecar, write_parquet_checked
+from rsd.storage.results import cover_column
+from rsd.storage.runfiles import sidecar, write_parquet_checked
 
 from _analysis_runs import cover_evals, write_config, write_run
 

@@ -7,8 +7,8 @@ import polars as pl
 import pytest
 
 from rsd import analysis
-from rsd.results import cover_column
-from rsd.runfiles import write_parquet_checked
+from rsd.storage.results import cover_column
+from rsd.storage.runfiles import write_parquet_checked
 
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 

@@ -8,11 +8,11 @@ import pytest
 import torch
 
 import rsd
-from rsd import checkpoint as ck
+from rsd.storage import checkpoint as ck
 from rsd import config as C
 from rsd._core import TransitionBuffer
-from rsd.checkpoint import CheckpointError
-from rsd.runlog import RunDir
+from rsd.storage.checkpoint import CheckpointError
+from rsd.storage.runlog import RunDir
 
 
 @pytest.fixture

@@ -9,12 +9,12 @@ import pytest
 
 from rsd import cli
 from rsd import config as C
-from rsd.runlog import RunDir
+from rsd.storage.runlog import RunDir
 
 
 @pytest.fixture
 def fake_train(monkeypatch):
-    """Replace rsd.trainer.train with a stub that records its arguments and creates a run folder."""
+    """Replace rsd.training.trainer.train with a stub that records its arguments and creates a run folder."""
     calls = []
 
     def train(cfg, resume_dir=None, restart=False):
@@ -23,7 +23,7 @@ def fake_train(monkeypatch):
             return Path(resume_dir)
         return RunDir.create(cfg).path
 
-    import rsd.trainer as trainer_mod
+    import rsd.training.trainer as trainer_mod
 
     monkeypatch.setattr(trainer_mod, "train", train)
     return calls
@@ -81,8 +81,7 @@ def test_cuda_without_gpu_exits_2(tmp_path, capsys, fake_train, monkeypatch):
 
 
 def test_tensorboard_missing_exits_2(tmp_path, capsys, fake_train, monkeypatch):
-    from rsd import runlog
-
+    from rsd.storage import runlog
     monkeypatch.setattr(runlog, "tensorboard_unavailable_reason", lambda: "--tensorboard needs torch.utils.tensorboard")
     code, _, err = run_main([*BASE, "--tensorboard", "--out", str(tmp_path / "runs")], capsys)
     assert code == 2 and "needs torch.utils.tensorboard" in err

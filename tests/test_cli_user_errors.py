@@ -12,8 +12,8 @@ import polars as pl
 import pytest
 
 from rsd import cli
-from rsd.checkpoint import list_checkpoints
-from rsd.runfiles import sidecar
+from rsd.storage.checkpoint import list_checkpoints
+from rsd.storage.runfiles import sidecar
 from tests._tiny_train import tiny_config
 
 from _analysis_runs import write_run
@@ -85,7 +85,7 @@ def test_a_huge_seed_range_is_refused_quickly(tmp_path, capsys):
 
 
 def test_a_corrupt_device_in_config_json_names_the_field(tmp_path, capsys):
-    from rsd.trainer import train
+    from rsd.training.trainer import train
 
     run = train(tiny_config(tmp_path, "metra", epochs=1, checkpoint_every=1))
     data = json.loads((run / "config.json").read_text())
@@ -131,7 +131,7 @@ def test_a_full_or_read_only_disk_during_a_checkpoint_is_one_line_and_the_last_c
 
 
 def test_analyze_warns_about_and_skips_a_table_that_fails_its_checksum(tmp_path, capsys):
-    from rsd.runfiles import write_parquet_checked
+    from rsd.storage.runfiles import write_parquet_checked
 
     root = tmp_path / "runs"
     good = write_run(root, method="rsd", seed=0, covers={1: 4.0})
@@ -151,7 +151,7 @@ def test_analyze_warns_about_and_skips_a_table_that_fails_its_checksum(tmp_path,
 def test_analyze_never_hands_a_damaged_file_to_polars(tmp_path, monkeypatch):
     """A bit flip can make polars abort the process; with a checksum the file never reaches it."""
     import rsd.analysis as analysis
-    from rsd.runfiles import write_parquet_checked
+    from rsd.storage.runfiles import write_parquet_checked
 
     run = write_run(tmp_path / "runs", method="rsd", seed=0, covers={1: 4.0})
     write_parquet_checked(run / "metrics.parquet", pl.read_parquet(run / "metrics.parquet"))
@@ -166,7 +166,7 @@ def test_analyze_never_hands_a_damaged_file_to_polars(tmp_path, monkeypatch):
 
 
 def test_stale_temporary_files_are_removed_by_the_next_resume(tmp_path):
-    from rsd.trainer import train
+    from rsd.training.trainer import train
 
     run = train(tiny_config(tmp_path, "metra", epochs=2, checkpoint_every=1))
     (run / "pictures").mkdir(exist_ok=True)

@@ -1,11 +1,11 @@
-"""rsd.collect: lockstep collection into [B, T, ·] arrays ready for the replay buffer."""
+"""rsd.training.collect: lockstep collection into [B, T, ·] arrays ready for the replay buffer."""
 
 import numpy as np
 import pytest
 import torch
 
 from rsd._core import CoverageGrid, TransitionBuffer
-from rsd.collect import Collector, Paths
+from rsd.training.collect import Collector, Paths
 
 B, T, D = 4, 30, 3
 

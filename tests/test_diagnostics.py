@@ -7,8 +7,8 @@ import math
 import numpy as np
 import polars as pl
 
-from rsd.diagnostics import representation_spread, weight_evenness
-from rsd.trainer import train
+from rsd.training.diagnostics import representation_spread, weight_evenness
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.envs import ENV_NAMES, make_env
 
 STEPS = 60

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from rsd._core import CoverageGrid
-from rsd.collect import Collector
-from rsd.evaluate import PROTOCOLS, cover_coords, rollout, trajectory_cells
-from rsd.smoke import UniformRandomPolicy
+from rsd.training.collect import Collector
+from rsd.evaluation.cover import PROTOCOLS, cover_coords, rollout, trajectory_cells
+from rsd.cli.smoke import UniformRandomPolicy
 
 
 class RecordingPolicy:

@@ -8,8 +8,8 @@ import polars as pl
 import pytest
 
 from rsd.cli import main
-from rsd.results import EVAL_FILE, POPULATION_FILE, eval_schema
-from rsd.trainer import train
+from rsd.storage.results import EVAL_FILE, POPULATION_FILE, eval_schema
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 

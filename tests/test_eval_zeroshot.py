@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.envs.maze import zero_shot_goals
-from rsd.zeroshot import THRESHOLDS, VARIANTS, GoalPolicy, goal_states, reach_goals, score
+from rsd.evaluation.zeroshot import THRESHOLDS, VARIANTS, GoalPolicy, goal_states, reach_goals, score
 
 
 class XYMethod:

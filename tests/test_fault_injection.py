@@ -28,8 +28,8 @@ import polars as pl
 import pytest
 
 from rsd import cli
-from rsd.checkpoint import list_checkpoints
-from rsd.trainer import train
+from rsd.storage.checkpoint import list_checkpoints
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 SEED = 20261216

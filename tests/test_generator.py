@@ -1,4 +1,4 @@
-"""rsd.generator.SkillGenerator: RSD's regret-aware skill generator and population (docs/reference.md §7)."""
+"""rsd.methods.generator.SkillGenerator: RSD's regret-aware skill generator and population (docs/reference.md §7)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from _generator_cfg import make_cfg
 from numpy.testing import assert_allclose
 
 from rsd.config import ConfigError, make_config, validate
-from rsd.generator import (
+from rsd.methods.generator import (
     INFO_KEYS,
     SkillGenerator,
     confidence_terms,

@@ -70,7 +70,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_the_package_has_no_import_cycle():
     graph = import_graph()
-    assert "rsd.trainer" in graph and "rsd.agent" in graph["rsd.trainer"]  # the graph was read
+    assert "rsd.training.trainer" in graph and "rsd.agent" in graph["rsd.training.trainer"]  # the graph was read
     cycle = find_cycle(graph)
     assert cycle is None, " -> ".join(cycle or [])
 

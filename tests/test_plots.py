@@ -1,4 +1,4 @@
-"""rsd.plots: every picture is a readable PNG, bad input is a clear ValueError, no torch, no pyplot."""
+"""rsd.viz.plots: every picture is a readable PNG, bad input is a clear ValueError, no torch, no pyplot."""
 
 import os
 import subprocess
@@ -9,7 +9,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from rsd import plots
+from rsd.viz import plots
 from rsd.envs.maze import maze_geometry, zero_shot_goals
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -296,14 +296,14 @@ def test_threads_draw_at_once(tmp_path, rng):
 def test_import_is_light():
     code = (
         "import sys, numpy as np\n"
-        "import rsd.plots as p\n"
-        "assert 'torch' not in sys.modules, 'import rsd.plots imported torch'\n"
+        "import rsd.viz.plots as p\n"
+        "assert 'torch' not in sys.modules, 'import rsd.viz.plots imported torch'\n"
         "import tempfile, pathlib\n"
         "d = pathlib.Path(tempfile.mkdtemp())\n"
         "xy = np.zeros((2, 3, 2)); z = np.eye(2)\n"
         "p.maze_trajectories('antmaze-medium', xy, z, d / 'a.png')\n"
         "p.regret_entropy(np.arange(3), np.ones(3), np.ones(3), d / 'b.png')\n"
         "assert 'torch' not in sys.modules, 'drawing imported torch'\n"
-        "assert 'matplotlib.pyplot' not in sys.modules, 'rsd.plots must not use pyplot'\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'rsd.viz.plots must not use pyplot'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -12,9 +12,9 @@ import polars as pl
 import pytest
 
 from rsd import cli
-from rsd.checkpoint import list_checkpoints
-from rsd.runlog import RunDir, RunDirError
-from rsd.trainer import train
+from rsd.storage.checkpoint import list_checkpoints
+from rsd.storage.runlog import RunDir, RunDirError
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 
@@ -137,7 +137,7 @@ def test_a_deleted_metrics_parquet_stops_the_resume(run):
 
 def test_metrics_rows_missing_behind_a_checkpoint_stop_the_resume(run):
     # A file replaced with fewer rows and a matching checksum (e.g. restored from an old copy).
-    from rsd.runfiles import write_parquet_checked
+    from rsd.storage.runfiles import write_parquet_checked
 
     write_parquet_checked(run / "metrics.parquet", pl.read_parquet(run / "metrics.parquet").head(1))
     assert_refused(run, snapshot(run), "holds 1 rows of the 4 epochs")

@@ -12,8 +12,8 @@ import torch
 
 import rsd
 from rsd import config as C
-from rsd import runlog
-from rsd.runlog import MetricsLog, Progress, RunDir, RunDirError
+from rsd.storage import runlog
+from rsd.storage.runlog import MetricsLog, Progress, RunDir, RunDirError
 
 NOW = dt.datetime(2025, 3, 4, 5, 6, 7)
 

@@ -10,7 +10,7 @@ from rsd import cli
 from rsd import config as C
 from rsd import sweep
 from rsd.config import ConfigError
-from rsd.runlog import RunDir
+from rsd.storage.runlog import RunDir
 
 
 @pytest.mark.parametrize(("text", "seeds"), [
@@ -72,7 +72,7 @@ def test_plan_rejects_bad_input(tmp_path, kwargs, message):
 def fake_run(cfg: C.TrainConfig, epoch: int | None) -> RunDir:
     """A run folder of ``cfg`` with one (tiny, content-free) checkpoint at ``epoch``, or none."""
     from rsd._core import TransitionBuffer
-    from rsd.checkpoint import save_checkpoint
+    from rsd.storage.checkpoint import save_checkpoint
 
     run = RunDir.create(cfg)
     if epoch is not None:

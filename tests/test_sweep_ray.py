@@ -6,7 +6,7 @@ import polars as pl
 import pytest
 
 from rsd import cli
-from rsd.runlog import RunDir
+from rsd.storage.runlog import RunDir
 from tests.test_sweep_local import PER_EPOCH, TINY_SETS, run_folders
 
 pytest.importorskip("ray.tune", reason="the Ray backend needs Ray Tune: pip install 'rsd[ray]' (CI installs it)")

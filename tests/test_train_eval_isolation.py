@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import polars as pl
 
-from rsd.trainer import train
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 

@@ -33,11 +33,11 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.config import make_config
-from rsd.evaluate import cover_coords
-from rsd.runlog import RunDir
-from rsd.smoke import UniformRandomPolicy
+from rsd.evaluation.cover import cover_coords
+from rsd.storage.runlog import RunDir
+from rsd.cli.smoke import UniformRandomPolicy
 from rsd.sweep import SweepRun, run_local
 
 EPOCHS = 40

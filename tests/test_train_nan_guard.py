@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from rsd import cli
-from rsd.checkpoint import list_checkpoints
+from rsd.storage.checkpoint import list_checkpoints
 from rsd.methods.metra import METRA
-from rsd.trainer import TrainingDiverged, train
+from rsd.training.trainer import TrainingDiverged, train
 from tests._tiny_train import tiny_config
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from rsd.trainer import train
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 NONDETERMINISTIC = ("time_", "wall_time")

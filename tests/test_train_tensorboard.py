@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rsd.trainer import train
+from rsd.training.trainer import train
 from tests._tiny_train import tiny_config
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rsd import cli
-from rsd.trainer import train
-from rsd.video import label, tile_grid
+from rsd.training.trainer import train
+from rsd.viz.video import label, tile_grid
 from tests._tiny_train import tiny_config
 
 

@@ -30,7 +30,7 @@ import polars as pl
 
 from rsd import analysis
 from rsd import config as config_mod
-from rsd.results import cover_column, eval_schema
+from rsd.storage.results import cover_column, eval_schema
 
 ENVS = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
 STEPS_PER_EPOCH = 4_800
@@ -65,7 +65,7 @@ def eval_frame(run: str, env: str, method: str, seed: int, last_epoch: int, rng:
     rows += [{**common, "task": "goal", "protocol": method, "index": i, "success_rule": rule,
               "final_distance": float(rng.random() * 5), "success": bool(rng.random() < 0.4)}
              for rule in ("early-stop", "final-distance") for i in range(50)]
-    schema: Any = eval_schema()  # typed dict[str, object] in rsd.results to keep polars out of its imports
+    schema: Any = eval_schema()  # typed dict[str, object] in rsd.storage.results to keep polars out of its imports
     return pl.DataFrame(rows, schema=schema)
 
 

@@ -21,7 +21,7 @@ import tempfile
 import polars as pl
 
 from rsd.config import make_config
-from rsd.trainer import train
+from rsd.training.trainer import train
 
 PARTS = ["time_collect", "time_sample", "time_representation", "time_sac", "time_generator", "time_eval"]
 

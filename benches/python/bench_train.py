@@ -32,7 +32,7 @@ How SB3 is made comparable
 * Timing: a SAC subclass times `collect_rollouts` (collect) and `train` (update); the replay buffer's
   `sample` is wrapped to split SB3's update into sample / SAC.
 * Threads: `torch.set_num_threads(--threads)` before every run, both sides (default: all cores this process
-  may use); our collector runs its 16-row policy calls on 1 thread by design (`rsd.collect`), SB3 its
+  may use); our collector runs its 16-row policy calls on 1 thread by design (`rsd.training.collect`), SB3 its
   `predict` calls on all of them.
 * SB3 has no bf16 mode: every ratio, bf16 rows included, is ours ÷ SB3 **fp32** (same env & size).
 
@@ -196,8 +196,8 @@ def our_trainer(method: str, env: str, size: str, precision: str, seed: int, n_e
     """(trainer, config) for one of our runs in a temporary run folder; the collector is closed on exit.
 
     The previous run's garbage is collected first, so two runs' buffers are not held at once."""
-    from rsd.runlog import RunDir
-    from rsd.trainer import Trainer
+    from rsd.storage.runlog import RunDir
+    from rsd.training.trainer import Trainer
 
     gc.collect()
     with tempfile.TemporaryDirectory(prefix="bench_train_") as out:
@@ -338,8 +338,8 @@ def rsd_cover_coords(trainer: Any, cfg: Any, seed: int, evaluations: int) -> tup
     """Mean CoverCoords (authors protocol: 100 trajectories, skills ~ U[-1, 1]^d) of the trained policy over
     ``evaluations`` evaluation seeds, and each one; on its own seeded envs inside a forked torch RNG, outside
     the timing. One evaluation of a fixed policy scatters by several cells, hence the mean."""
-    from rsd.collect import Collector
-    from rsd.evaluate import cover_coords
+    from rsd.training.collect import Collector
+    from rsd.evaluation.cover import cover_coords
 
     devices = [trainer.device] if trainer.device.type == "cuda" else []
     values = []

@@ -2,7 +2,7 @@
 import sys
 from pathlib import Path
 import numpy as np
-from rsd import plots
+from rsd.viz import plots
 from rsd.envs.maze import maze_geometry, zero_shot_goals
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "/tmp/plots_demo/out")

@@ -1,4 +1,4 @@
-"""`rsd eval RUN_DIR`: evaluate a run's checkpoint the way the paper does (rsd.eval_run).
+"""`rsd eval RUN_DIR`: evaluate a run's checkpoint the way the paper does (rsd.evaluation.run).
 
 CoverCoords under the `authors` and/or `metra` protocol (docs/reference.md §8.1), zero-shot goal reaching on the mazes
 (FD / AR, docs/reference.md §8.2), rows appended to RUN_DIR/eval.parquet (re-evaluating replaces the same evaluation's
@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from rsd.results import COVER_PROTOCOLS, SUCCESS_RULES
+from rsd.storage.results import COVER_PROTOCOLS, SUCCESS_RULES
 
 EXAMPLES = """\
 examples:
@@ -50,7 +50,7 @@ def add_parser(sub: Any) -> None:
 
 
 def _checkpoints(run_dir: str, spec: str | None) -> list[int | None]:
-    from rsd.checkpoint import CheckpointError, checkpoint_epoch, list_checkpoints
+    from rsd.storage.checkpoint import CheckpointError, checkpoint_epoch, list_checkpoints
 
     if spec is None:
         return [None]
@@ -69,9 +69,9 @@ def _checkpoints(run_dir: str, spec: str | None) -> list[int | None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rsd.checkpoint import CheckpointError
+    from rsd.storage.checkpoint import CheckpointError
     from rsd.config import ConfigError, validate_device
-    from rsd.runlog import RunDir, RunDirError
+    from rsd.storage.runlog import RunDir, RunDirError
 
     try:
         if args.trajectories is not None and args.trajectories < 1:
@@ -88,10 +88,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace, epochs: list[int | None]) -> int:
-    from rsd.checkpoint import CheckpointError
-    from rsd.runlog import RunDirError
+    from rsd.storage.checkpoint import CheckpointError
+    from rsd.storage.runlog import RunDirError
 
-    from rsd.eval_run import EvalRequest, evaluate_run
+    from rsd.evaluation.run import EvalRequest, evaluate_run
 
     request = EvalRequest(
         protocols=list(COVER_PROTOCOLS) if args.protocol == "all" else [args.protocol],

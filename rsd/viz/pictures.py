@@ -1,4 +1,4 @@
-"""The pictures of one evaluation, drawn into ``RUN/pictures/`` with `rsd.plots` (PNG, matplotlib Agg).
+"""The pictures of one evaluation, drawn into ``RUN/pictures/`` with `rsd.viz.plots` (PNG, matplotlib Agg).
 
     epoch_{E}_trajectories_{protocol}.png   the evaluated skills' trajectories in the maze (Fig. 5 left)
     epoch_{E}_representation_{protocol}.png the same trajectories in ψ (RSD) / φ (baselines) space (Fig. 5 right)
@@ -17,9 +17,9 @@ import numpy as np
 import polars as pl
 import torch
 
-from rsd import plots
+from rsd.viz import plots
 from rsd.config import TrainConfig
-from rsd.results import METRICS_FILE, PICTURES_DIR, POPULATION_FILE
+from rsd.storage.results import METRICS_FILE, PICTURES_DIR, POPULATION_FILE
 
 #: At most this many epochs are drawn in population.png (evenly spread, the latest always included).
 MAX_POPULATION_PANELS = 6
@@ -35,7 +35,7 @@ def represent(method: Any, obs: np.ndarray) -> np.ndarray:
 
 
 def draw_evaluation(run_path: Path, cfg: TrainConfig, method: Any, outcome: Any) -> list[Path]:
-    """Every picture of ``outcome`` (an `rsd.eval_run.EvalOutcome`); returns the files written."""
+    """Every picture of ``outcome`` (an `rsd.evaluation.run.EvalOutcome`); returns the files written."""
     out = Path(run_path) / PICTURES_DIR
     e = f"epoch_{outcome.epoch:06d}"
     steps = f"{outcome.env_steps:,} env steps"

@@ -19,14 +19,14 @@ import polars as pl
 import torch
 
 from rsd.agent import load, population_of, sample_population
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.config import TrainConfig
-from rsd.evaluate import CoverResult, Rollouts, cover_coords, rollout
-from rsd.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
+from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
+from rsd.storage.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
                          population_schema)
-from rsd.runlog import RunDir, RunDirError
-from rsd.runfiles import RunFileError, read_parquet_checked, verify, write_parquet_checked
-from rsd.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
+from rsd.storage.runlog import RunDirError
+from rsd.storage.runfiles import RunFileError, read_parquet_checked, verify, write_parquet_checked
+from rsd.evaluation.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
 
 #: Seeds of the evaluation streams (fixed, so every checkpoint of every run sees the same skills and goals).
 EVAL_SKILL_SEED, EVAL_ENV_SEED, EVAL_GOAL_SEED = 12345, 23456, 0
@@ -200,7 +200,7 @@ def evaluate_run(run_dir: str | Path, request: EvalRequest, *, epoch: int | None
                              env_steps=agent.env_steps, generator=agent.generator)
     store(agent.run_dir, agent.config, outcome)
     if pictures:
-        from rsd.pictures import draw_evaluation
+        from rsd.viz.pictures import draw_evaluation
 
         draw_evaluation(agent.run_dir, agent.config, agent.method, outcome)
     return outcome

@@ -1,16 +1,16 @@
 """What a run folder holds for analysis: file names and the columns of the evaluation tables.
 
 This module imports neither torch nor the Rust core, so `rsd analyze` stays light. It is the contract
-between the writers (`rsd.trainer`, `rsd.evaluate`) and the readers (`rsd.analysis`, `rsd.plots`).
+between the writers (`rsd.training.trainer`, `rsd.evaluation.cover`) and the readers (`rsd.analysis`, `rsd.viz.plots`).
 
-Files of one run folder (see also `rsd.runlog`)::
+Files of one run folder (see also `rsd.storage.runlog`)::
 
     config.json        {"rsd_version", "torch_version", "config_hash", "created", "config": {...TrainConfig}}
     metrics.parquet    one row per epoch (columns below); evaluation columns only on evaluation epochs
     eval.parquet       written by `rsd eval`: one row per evaluated trajectory (CoverCoords) or goal (zero-shot)
     population.parquet RSD only: the population P_z at each evaluated epoch (one row per member)
     pictures/          PNG files
-    NAME.sha256        the checksum of each table above (sha256sum format; see rsd.runfiles)
+    NAME.sha256        the checksum of each table above (sha256sum format; see rsd.storage.runfiles)
     .lock              held by the process training or evaluating the run
     discarded-TIME/    what `rsd train --resume RUN --restart` moved aside instead of overwriting
 
@@ -22,7 +22,7 @@ metrics.parquet columns used by analysis
     regret_mean, population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
     gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended), population_weight_evenness;
     for every method repr_extent and repr_effective_rank of the epoch's final-state representations
-    (rsd.diagnostics: a collapsed seed shows an effective rank near 1).
+    (rsd.training.diagnostics: a collapsed seed shows an effective rank near 1).
 
 eval.parquet columns
     common:  run (folder name), env, method, seed, epoch (checkpoint epoch: epochs trained), env_steps,
@@ -58,7 +58,7 @@ CHECKPOINT_DIR = "checkpoints"
 LOCK_FILE = ".lock"
 #: where `rsd train --resume --restart` moves what it would otherwise overwrite
 DISCARDED_DIR = "discarded"
-#: the tables that are written with a ``NAME.sha256`` checksum beside them (rsd.runfiles)
+#: the tables that are written with a ``NAME.sha256`` checksum beside them (rsd.storage.runfiles)
 CHECKSUMMED_FILES = (METRICS_FILE, METRICS_CSV, EVAL_FILE, POPULATION_FILE)
 
 COVER_PROTOCOLS = ("authors", "metra")

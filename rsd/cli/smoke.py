@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 
 
 class UniformRandomPolicy:

@@ -6,7 +6,7 @@
 
 In both, each trajectory starts from a fresh reset and runs T steps; the metric is the number of distinct
 unit floor-cells of the D4RL xy over all trajectories, the initial state left out. Zero-shot goal reaching
-is in `rsd.zeroshot`; loading a checkpoint and writing eval.parquet in `rsd.eval_run`.
+is in `rsd.evaluation.zeroshot`; loading a checkpoint and writing eval.parquet in `rsd.evaluation.run`.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rsd._core import CoverageGrid
-from rsd.collect import Collector, Policy
-from rsd.results import COVER_PROTOCOLS
+from rsd.training.collect import Collector, Policy
+from rsd.storage.results import COVER_PROTOCOLS
 
 #: A skill prior: (number of skills, rng) → float32 array [n, d].
 Prior = Callable[[int, np.random.Generator], np.ndarray]

@@ -28,10 +28,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.envs.maze import zero_shot_goals
-from rsd.evaluate import Rollouts, pad_rows, rollout
-from rsd.results import GOAL_PROTOCOLS, SUCCESS_RULES
+from rsd.evaluation.cover import Rollouts, pad_rows, rollout
+from rsd.storage.results import GOAL_PROTOCOLS, SUCCESS_RULES
 
 #: Zero-shot variants of each method (the first is the one a summary reports).
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -89,7 +89,7 @@ def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tenso
 
 
 class GoalPolicy:
-    """A `rsd.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
+    """A `rsd.training.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
 
     The collector's own skills are ignored. ``dynamic`` variants recompute the skill every step.
     """

@@ -18,7 +18,6 @@ from __future__ import annotations
 import errno
 import math
 import time
-from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +26,7 @@ import torch
 
 from rsd._core import CoverageGrid, TransitionBuffer
 from rsd.batch import Batch
-from rsd.checkpoint import (
+from rsd.storage.checkpoint import (
     CheckpointError,
     checkpoint_epoch,
     latest_valid_checkpoint,
@@ -36,16 +35,16 @@ from rsd.checkpoint import (
     read_manifest,
     save_checkpoint,
 )
-from rsd.collect import Collector
+from rsd.training.collect import Collector
 from rsd.config import TrainConfig, resolve, validate
-from rsd.diagnostics import representation_spread, weight_evenness
+from rsd.training.diagnostics import representation_spread, weight_evenness
 from rsd.envs import make_env
-from rsd.eval_run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
-from rsd.eval_run import store as store_evaluation
-from rsd.results import DISCARDED_DIR, EVAL_FILE, METRICS_FILE, PICTURES_DIR, POPULATION_FILE
+from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
+from rsd.evaluation.run import store as store_evaluation
+from rsd.storage.results import DISCARDED_DIR, EVAL_FILE, METRICS_FILE, PICTURES_DIR, POPULATION_FILE
 from rsd.agent import build_agent
-from rsd.runfiles import remove_stale_temporaries
-from rsd.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
+from rsd.storage.runfiles import remove_stale_temporaries
+from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
 from rsd.seeds import BUFFER_STREAM, ENV_STREAM, EVAL_STREAM, PRIOR_STREAM, REGRET_S0_STREAM, stream_seed
 
 class TrainingDiverged(RuntimeError):
@@ -175,7 +174,7 @@ class Trainer:
 
     # ---------------------------------------------------------------- evaluation
     def evaluate(self) -> dict[str, float]:
-        """The periodic evaluation (`rsd.eval_run.evaluate_agent`): its rows go to eval.parquet (and
+        """The periodic evaluation (`rsd.evaluation.run.evaluate_agent`): its rows go to eval.parquet (and
         population.parquet for RSD), its aggregates to this epoch's metrics row. It runs inside a forked torch
         RNG on its own seeded envs, so evaluating (or not, or at another frequency) never changes training."""
         cfg = self.cfg
@@ -186,7 +185,7 @@ class Trainer:
                                  generator=self.generator)
         store_evaluation(self.run_dir.path, cfg, outcome)
         if cfg.eval_pictures:
-            from rsd.pictures import draw_evaluation
+            from rsd.viz.pictures import draw_evaluation
 
             draw_evaluation(self.run_dir.path, cfg, self.method, outcome)
         self.last_cover = outcome.covers[0].cover_coords

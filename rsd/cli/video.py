@@ -1,4 +1,4 @@
-"""`rsd video RUN_DIR`: record a grid of skill rollouts of a trained agent (rsd.video).
+"""`rsd video RUN_DIR`: record a grid of skill rollouts of a trained agent (rsd.viz.video).
 
 One tile per skill, each labelled with its skill, rendered offscreen; MP4 (ffmpeg, shipped by imageio-ffmpeg)
 or GIF (Pillow), chosen by --out's suffix. Default: RUN_DIR/pictures/skills_epoch_NNNNNN.mp4.
@@ -38,10 +38,10 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rsd.agent import load
-    from rsd.checkpoint import CheckpointError
+    from rsd.storage.checkpoint import CheckpointError
     from rsd.config import ConfigError
-    from rsd.results import PICTURES_DIR
-    from rsd.runlog import RunDir, RunDirError
+    from rsd.storage.results import PICTURES_DIR
+    from rsd.storage.runlog import RunDir, RunDirError
 
     try:
         run_dir = RunDir.open(args.run_dir)
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _record(agent: Any, out: Path, args: argparse.Namespace) -> Path:
-    from rsd.video import record_skills
+    from rsd.viz.video import record_skills
 
     return record_skills(agent, out, skills=args.skills, steps=args.steps, deterministic=args.deterministic,
                          seed=args.seed, size=args.size, fps=args.fps, every=args.every)

@@ -6,7 +6,7 @@ Layout of one run::
         config.json          resolved TrainConfig + rsd/torch versions + config hash (written once, atomically)
         metrics.parquet      one row per epoch, rewritten atomically at every checkpoint and evaluation
         metrics.csv          the same rows as CSV
-        checkpoints/         see rsd.checkpoint
+        checkpoints/         see rsd.storage.checkpoint
         tensorboard/         only with --tensorboard
 
 Every file is replaced by writing a temporary file in the same folder, flushing it to disk and renaming it
@@ -29,7 +29,7 @@ from typing import IO, Any
 
 from rsd import config as config_mod
 from rsd.config import TrainConfig
-from rsd.results import (
+from rsd.storage.results import (
     CHECKPOINT_DIR,
     CHECKSUMMED_FILES,
     CONFIG_FILE,
@@ -38,8 +38,8 @@ from rsd.results import (
     METRICS_CSV,
     PICTURES_DIR,
 )
-from rsd.results import METRICS_FILE as METRICS_PARQUET
-from rsd.runfiles import (  # noqa: F401  (re-exported: the run folder's writers import them from here)
+from rsd.storage.results import METRICS_FILE as METRICS_PARQUET
+from rsd.storage.runfiles import (  # noqa: F401  (re-exported: the run folder's writers import them from here)
     CHECKSUM_SUFFIX,
     RunFileError,
     atomic_write,

@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from rsd import config as config_mod
-from rsd.results import CHECKPOINT_DIR, CONFIG_FILE
-from rsd.runfiles import atomic_write, atomic_write_json, file_sha256, fsync_dir
+from rsd.storage.results import CHECKPOINT_DIR, CONFIG_FILE
+from rsd.storage.runfiles import atomic_write, atomic_write_json, file_sha256, fsync_dir
 
 STATE_FILE = "state.pt"
 REPLAY_FILE = "replay.rsdbuf"

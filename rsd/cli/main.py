@@ -2,12 +2,12 @@
 
     rsd smoke        a short end-to-end check of the installation (seconds)
     rsd version      print the package and core versions
-    rsd train        train one agent (rsd.trainer.train); `rsd train --help` lists every setting
+    rsd train        train one agent (rsd.training.trainer.train); `rsd train --help` lists every setting
     rsd config show  print a resolved configuration with the documentation of every field
-    rsd eval         evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures (rsd.evaluate)
+    rsd eval         evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures (rsd.evaluation.cover)
     rsd analyze      tables and curves over many run folders (rsd.analysis; polars, no torch)
     rsd sweep        many runs: envs × methods × seeds, locally or through Ray (rsd.sweep)
-    rsd video        a grid of skill rollouts of a trained agent as MP4 or GIF (rsd.video)
+    rsd video        a grid of skill rollouts of a trained agent as MP4 or GIF (rsd.viz.video)
 
 Bad arguments or settings print a message on stderr and exit with code 2 before anything is written.
 """
@@ -30,10 +30,10 @@ EXIT_USAGE = 2
 #: Subcommands that live in their own module: name → module with ``add_parser(sub)`` and ``run(args) -> int``.
 #: Those modules import their heavy dependencies inside ``run`` so that building the parser stays fast.
 COMMAND_MODULES = {
-    "eval": "rsd.cli_eval",
-    "analyze": "rsd.cli_analyze",
-    "sweep": "rsd.cli_sweep",
-    "video": "rsd.cli_video",
+    "eval": "rsd.cli.eval",
+    "analyze": "rsd.cli.analyze",
+    "sweep": "rsd.cli.sweep",
+    "video": "rsd.cli.video",
 }
 
 TRAIN_EXAMPLES = """\
@@ -153,7 +153,7 @@ def new_run_config(args: argparse.Namespace) -> TrainConfig:
     cfg = dataclasses.replace(cfg, **{k: v for k, (v, _) in _given_values(args).items()})
     cfg = config_mod.resolve(cfg)
     config_mod.validate(cfg)
-    from rsd.runlog import check_out_folder
+    from rsd.storage.runlog import check_out_folder
 
     check_out_folder(cfg.out)
     return cfg
@@ -161,7 +161,7 @@ def new_run_config(args: argparse.Namespace) -> TrainConfig:
 
 def resume_config(args: argparse.Namespace) -> TrainConfig:
     """The stored config of ``args.resume`` with the changes a resumed run may make, validated."""
-    from rsd.runlog import RunDir
+    from rsd.storage.runlog import RunDir
 
     stored = RunDir.open(args.resume).config
     for dest in ("env", "method", "preset"):
@@ -191,15 +191,14 @@ def _resume_refusal(given: str, key: str, stored: Any) -> ConfigError:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from rsd.runlog import tensorboard_unavailable_reason
+    from rsd.storage.runlog import tensorboard_unavailable_reason
 
     if args.restart and not args.resume:
         raise ConfigError("--restart needs --resume RUN_DIR")
     cfg = resume_config(args) if args.resume else new_run_config(args)
     if cfg.tensorboard and (reason := tensorboard_unavailable_reason()) is not None:
         raise ConfigError(reason)
-    from rsd import trainer
-
+    from rsd.training import trainer
     resume_dir = Path(args.resume) if args.resume else None
     try:
         run_dir = trainer.train(cfg, resume_dir=resume_dir, restart=args.restart)
@@ -234,8 +233,8 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """Errors that mean "bad input" (exit 2): config, run-folder and checkpoint errors."""
-    from rsd.checkpoint import CheckpointError
-    from rsd.runlog import RunDirError
+    from rsd.storage.checkpoint import CheckpointError
+    from rsd.storage.runlog import RunDirError
 
     return (ConfigError, RunDirError, CheckpointError)
 
@@ -248,8 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         return e.code if isinstance(e.code, int) else EXIT_USAGE
     try:
         if args.command == "smoke":
-            from rsd import smoke as smoke_mod
-
+            from rsd.cli import smoke as smoke_mod
             return smoke_mod.run(seed=args.seed)
         if args.command == "version":
             from rsd import _core

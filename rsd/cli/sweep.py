@@ -83,8 +83,7 @@ def _plan(args: argparse.Namespace) -> list[Any]:
 
     _check_backend_flags(args)
     if args.backend == "ray":
-        from rsd import sweep_ray
-
+        from rsd.sweep import on_ray as sweep_ray
         sweep_ray.require_ray()  # before planning: a missing Ray is reported before anything happens
     steps = config_mod.parse_value("total_env_steps", args.steps) if args.steps is not None else None
     return sweep.plan_sweep(sweep.parse_list(args.env, "--env"), sweep.parse_list(args.method, "--method"),
@@ -127,8 +126,7 @@ def _execute(args: argparse.Namespace, runs: list[Any], report: Callable[[Any], 
         for result in sweep.run_local(runs, jobs=args.jobs or 1):
             report(result)
         return
-    from rsd import sweep_ray
-
+    from rsd.sweep import on_ray as sweep_ray
     sweep_ray.run_ray(runs, on_result=report, address=args.address, num_cpus=args.num_cpus,
                       cpus_per_trial=1.0 if args.cpus_per_trial is None else args.cpus_per_trial,
                       gpus_per_trial=0.0 if args.gpus_per_trial is None else args.gpus_per_trial,

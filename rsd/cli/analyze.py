@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from rsd import config as config_mod
-from rsd.results import COVER_PROTOCOLS, EVAL_FILE
+from rsd.storage.results import COVER_PROTOCOLS, EVAL_FILE
 
 if TYPE_CHECKING:
     import polars as pl

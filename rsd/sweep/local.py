@@ -1,0 +1,138 @@
+"""The local backend: a pool of worker processes, each running :func:`rsd.sweep.run.run_one`."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from rsd import config as config_mod
+from rsd.config import ConfigError, TrainConfig
+from rsd.sweep.plan import SweepRun
+from rsd.sweep.run import RunResult, run_one
+
+#: Seconds the local backend waits for its runs to stop after Ctrl-C before terminating them.
+STOP_GRACE_S = 30.0
+
+
+# ---------------------------------------------------------------- the local backend
+
+
+def threads_per_run(jobs: int) -> int:
+    """Torch threads for each of ``jobs`` parallel runs: the cores shared out, at least one."""
+    return max(1, (os.cpu_count() or 1) // jobs)
+
+
+def with_threads(cfg: TrainConfig, threads: int) -> TrainConfig:
+    """``cfg`` with torch_threads = ``threads`` unless the user chose a value (torch_threads is resume-mutable)."""
+    return cfg if cfg.torch_threads > 0 else dataclasses.replace(cfg, torch_threads=threads)
+
+
+def split_finished(runs: Sequence[SweepRun]) -> tuple[list[RunResult], list[SweepRun]]:
+    """(skipped results of the runs planned as finished, the runs left to execute): no worker for a finished run."""
+    finished, pending = [], []
+    for run in runs:
+        if run.action == "skip" and run.existing is not None:
+            finished.append(RunResult(run.label, "skipped", run_dir=str(run.existing.path),
+                                      from_epoch=run.existing.epoch, epochs=run.epochs))
+        else:
+            pending.append(run)
+    return finished, pending
+
+
+def _worker(conn: multiprocessing.connection.Connection, config: dict[str, Any]) -> None:
+    """Entry point of one local worker process: run, send the result back as a dict."""
+    conn.send(run_one(config).to_dict())
+    conn.close()
+
+
+def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
+    """Run the runs that are not finished, at most ``jobs`` at a time; yields each `RunResult` as it ends.
+
+    Every run gets its own freshly spawned process (spawn, not fork: torch and fork do not mix), so a run
+    that crashes its interpreter — a segfault, the OOM killer — fails alone. Runs planned as finished are
+    yielded as skipped without a process. On Ctrl-C (KeyboardInterrupt in this process) the running
+    processes get SIGINT, are given `STOP_GRACE_S` to write their metrics and are then terminated; the
+    KeyboardInterrupt is re-raised. Whatever they trained past their last checkpoint is retrained next time.
+    """
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1; got {jobs}")
+    threads = threads_per_run(jobs)
+    finished, pending = split_finished(runs)
+    yield from finished
+    pending.reverse()
+    ctx = multiprocessing.get_context("spawn")
+    running: dict[Any, tuple[Any, SweepRun, float]] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                run = pending.pop()
+                receiver, sender = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_worker, args=(sender, config_mod.to_dict(with_threads(run.cfg, threads))),
+                                   name=f"rsd-sweep-{run.label}", daemon=False)
+                proc.start()
+                sender.close()  # only the child holds the sending end: its death makes `receiver` readable
+                running[receiver] = (proc, run, time.perf_counter())
+            for ready in multiprocessing.connection.wait(list(running)):
+                proc, run, started = running.pop(ready)
+                yield _collect(ready, proc, run, started)
+    except KeyboardInterrupt:
+        _stop([proc for proc, _, _ in running.values()])
+        raise
+
+
+def _collect(receiver: Any, proc: Any, run: SweepRun, started: float) -> RunResult:
+    try:
+        data = receiver.recv()
+    except EOFError:
+        data = None
+    proc.join()
+    receiver.close()
+    if data is not None:
+        return RunResult(**data)
+    code = proc.exitcode
+    why = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+    return RunResult(run.label, "failed", error=f"worker process died ({why}); see its train.log",
+                     epochs=run.epochs, seconds=time.perf_counter() - started)
+
+
+def _stop(procs: list[Any]) -> None:
+    """SIGINT, a grace period, then SIGTERM: the trainer writes its metrics on KeyboardInterrupt."""
+    for proc in procs:
+        if proc.is_alive() and proc.pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGINT)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.terminate()
+            proc.join()
+
+
+def summary(results: Sequence[RunResult]) -> str:
+    """``"sweep: 3 ok (1 resumed), 1 failed, 2 skipped"``."""
+    counts = {s: sum(r.status == s for r in results) for s in ("ok", "failed", "skipped", "busy", "interrupted")}
+    resumed = sum(r.status == "ok" and r.resumed for r in results)
+    parts = [f"{counts['ok']} ok" + (f" ({resumed} resumed)" if resumed else "")]
+    parts += [f"{n} {s}" for s, n in counts.items() if s != "ok" and n]
+    return "sweep: " + ", ".join(parts)
+
+
+def describe_plan(runs: Sequence[SweepRun]) -> str:
+    """The --dry-run listing: a header, then one line per planned run."""
+    counts = {a: sum(r.action == a for r in runs) for a in ("new", "resume", "skip")}
+    buf = io.StringIO()
+    first = runs[0].cfg
+    buf.write(f"{len(runs)} runs in {first.out}/ (preset {first.preset}, {first.total_env_steps:,} env steps each): "
+              f"{counts['new']} new, {counts['resume']} to resume, {counts['skip']} finished\n")
+    for run in runs:
+        buf.write(f"  {run.describe()}\n")
+    return buf.getvalue()

@@ -1,0 +1,191 @@
+"""Running one run of a sweep idempotently (new, resumed or skipped), under a per-configuration lock, with
+its output in ``{run_dir}/train.log``; shared by the local backend and Ray."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+import sys
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from rsd import config as config_mod
+from rsd.config import TrainConfig
+from rsd.sweep.plan import LOCK_DIR, LOG_FILE, SweepRun, decide, target_epochs
+
+
+# ---------------------------------------------------------------- running one run
+
+
+@dataclass
+class RunResult:
+    """How one run of a sweep ended. ``status``: ok | failed | skipped | busy | interrupted."""
+
+    label: str
+    status: str
+    run_dir: str | None = None
+    #: epoch the run started from (0 for a new run) and the epoch count it trains to
+    from_epoch: int = 0
+    epochs: int = 0
+    resumed: bool = False
+    cover_coords: float | None = None
+    error: str | None = None
+    seconds: float = 0.0
+
+    def line(self) -> str:
+        """The one-line summary printed when the run ends."""
+        where = f"  {self.run_dir}" if self.run_dir else ""
+        if self.status == "ok":
+            how = f"resumed from epoch {self.from_epoch}" if self.resumed else "new run"
+            cover = "" if self.cover_coords is None else f", CoverCoords {self.cover_coords:g}"
+            return f"ok       {self.label}  {how}, {self.epochs} epochs{cover} ({self.seconds:.0f} s){where}"
+        if self.status == "skipped":
+            return f"skipped  {self.label}  finished ({self.from_epoch} of {self.epochs} epochs){where}"
+        if self.status == "busy":
+            return f"busy     {self.label}  another process is training it; left alone{where}"
+        if self.status == "interrupted":
+            return f"stopped  {self.label}  interrupted; the next sweep resumes it{where}"
+        return f"failed   {self.label}  {self.error}{where}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def run_one(config: dict[str, Any]) -> RunResult:
+    """Train (or resume, or skip) the run of ``config`` (a `config.to_dict` dict); never raises.
+
+    This is the function both backends execute in their worker processes. It takes the run's lock, decides
+    again what to do (another sweep may have progressed it since planning), sends its output to the run
+    folder's train.log and returns how the run ended.
+    """
+    started = time.perf_counter()
+    cfg = config_mod.from_dict(config)
+    label = SweepRun(cfg).label
+    try:
+        with run_lock(cfg) as held:
+            if not held:
+                return RunResult(label, "busy", epochs=target_epochs(cfg))
+            result = _train_decided(cfg, label)
+    except KeyboardInterrupt:
+        return RunResult(label, "interrupted", epochs=target_epochs(cfg), seconds=time.perf_counter() - started)
+    except Exception as e:  # the lock folder could not be made, a run folder is unreadable, ...
+        return RunResult(label, "failed", error=last_line(e), seconds=time.perf_counter() - started)
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+def _train_decided(cfg: TrainConfig, label: str) -> RunResult:
+    from rsd.storage.checkpoint import list_checkpoints
+    from rsd.storage.runlog import RunDir
+    from rsd.training.trainer import train
+
+    action, existing = decide(cfg)
+    target = target_epochs(cfg)
+    if action == "skip":
+        assert existing is not None
+        return RunResult(label, "skipped", run_dir=str(existing.path), from_epoch=existing.epoch, epochs=target)
+    # A new run's folder is made here rather than by train(), so that its log can live inside it from the start.
+    run_dir = existing.path if existing is not None else RunDir.create(cfg).path
+    result = RunResult(label, "ok", run_dir=str(run_dir), from_epoch=existing.epoch if existing else 0,
+                       epochs=target, resumed=existing is not None)
+    with redirect_output(run_dir / LOG_FILE) as log:
+        print(f"rsd sweep: {'resuming' if result.resumed else 'new run'} {label} in {run_dir} "
+              f"(epoch {result.from_epoch} of {target}, pid {os.getpid()})", flush=True)
+        try:
+            # An attempt stopped before its first checkpoint only holds rows that training from epoch 0 recomputes;
+            # they are moved aside (restart). An attempt whose checkpoints all fail their checks stops instead.
+            train(cfg, resume_dir=run_dir, restart=not list_checkpoints(run_dir))
+        except KeyboardInterrupt:
+            print("rsd sweep: interrupted", file=log, flush=True)
+            result.status = "interrupted"
+            return result
+        except Exception as e:
+            traceback.print_exc(file=log)
+            result.status, result.error = "failed", last_line(e)
+            return result
+    result.cover_coords = final_cover_coords(run_dir)
+    return result
+
+
+def last_line(error: BaseException) -> str:
+    """``"Type: last line of the message"``, what a summary line can show of an error."""
+    lines = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {lines[-1]}" if lines else type(error).__name__
+
+
+def final_cover_coords(run_dir: Path) -> float | None:
+    """The last CoverCoords in the run's metrics (any ``eval_cover_coords*`` column), or None if never evaluated."""
+    from rsd.storage.runlog import read_metrics
+
+    try:
+        frame = read_metrics(run_dir)
+    except Exception:  # no metrics file yet (a run stopped in its first epoch)
+        return None
+    for column in sorted(c for c in frame.columns if c.startswith("eval_cover_coords")):
+        values = [v for v in frame[column].to_list() if v is not None and math.isfinite(v)]
+        if values:
+            return float(values[-1])
+    return None
+
+
+@contextlib.contextmanager
+def run_lock(cfg: TrainConfig) -> Iterator[bool]:
+    """Hold ``{out}/.sweep-locks/{config hash}.lock`` exclusively; yields False when another process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: no flock, no protection (see the module doc)
+        yield True
+        return
+    folder = Path(cfg.out) / LOCK_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / f"{config_mod.config_hash(cfg)[:32]}.lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            f.truncate(0)
+            f.write(f"{os.getpid()} {SweepRun(cfg).label}\n")  # for a person wondering who holds it
+            f.flush()
+            yield True
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def redirect_output(path: Path) -> Iterator[IO[str]]:
+    """Send this process's stdout and stderr — Python's and file descriptors 1 and 2 — to ``path`` (appended).
+
+    The descriptors matter as well as ``sys.stdout``: native code (MuJoCo, the Rust core) writes to them.
+    """
+    with open(path, "a", buffering=1) as log:
+        for stream in (sys.stdout, sys.stderr):
+            _flush(stream)
+        saved = [os.dup(1), os.dup(2)]
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                yield log
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                _flush(stream)
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+
+
+def _flush(stream: IO[str] | None) -> None:
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        if stream is not None:
+            stream.flush()
+
+

@@ -1,0 +1,1 @@
+"""Training: the loop (`trainer`), environment collection (`collect`) and per-epoch diagnostics."""
