@@ -13,7 +13,6 @@ if "MUJOCO_GL" not in _os.environ and not (_os.environ.get("DISPLAY") or _os.env
     _os.environ["MUJOCO_GL"] = "egl"
 
 from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer  # noqa: E402
-
 from rsd._version import __version__  # noqa: E402
 
 __all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "load", "train"]

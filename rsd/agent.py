@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from rsd.config import TrainConfig
+from rsd.seeds import GENERATOR_STREAM, stream_seed
 from rsd.storage.checkpoint import (
     CheckpointError,
     checkpoint_epoch,
@@ -27,9 +29,7 @@ from rsd.storage.checkpoint import (
     list_checkpoints,
     load_checkpoint,
 )
-from rsd.config import TrainConfig
 from rsd.storage.runlog import RunDir
-from rsd.seeds import GENERATOR_STREAM, stream_seed
 
 
 def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.device | str) -> tuple[Any, Any, Any]:
@@ -38,8 +38,8 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     Built in this order (the method's networks, then SAC's, then the generator), which fixes what each
     draws from torch's RNG: a run's initial weights depend on it.
     """
-    from rsd.methods.generator import SkillGenerator
     from rsd.methods import make_method
+    from rsd.methods.generator import SkillGenerator
     from rsd.sac import SAC
 
     device = torch.device(device)

@@ -41,10 +41,10 @@ CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")
 STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
 EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
 BASELINE_SETTINGS: tuple[str, ...] = ("shared", "own")
+#: The environments `rsd.envs` registers (tests/test_config.py checks that the two agree). Listed here so that
+#: validating a config and building the CLI's help do not import gymnasium and mujoco.
+ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
 
-# Until `rsd.envs` is importable on every branch (it lands on main with the envs work), validation
-# falls back to this list; the names are the ones `rsd.envs.ENV_NAMES` defines.
-FALLBACK_ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
 
 #: Seeds seed numpy, torch and the core's generators; all take 32 bits.
 SEED_LIMIT = 2**32
@@ -241,15 +241,6 @@ PRESET_VALUES: dict[str, dict[str, Any]] = {
 }
 
 
-def env_names() -> tuple[str, ...]:
-    """The valid env names: ``rsd.envs.ENV_NAMES``, or the fallback list while that package is absent."""
-    try:
-        from rsd.envs import ENV_NAMES  # imported lazily: pulls in gymnasium and mujoco
-    except ImportError:
-        return FALLBACK_ENV_NAMES
-    return tuple(ENV_NAMES)
-
-
 def _unknown(kind: str, value: object, valid: tuple[str, ...]) -> ConfigError:
     return ConfigError(f"unknown {kind} {value!r}; valid {kind}s are: {', '.join(valid)}")
 
@@ -360,8 +351,8 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     _validate_types(cfg)
     if cfg.method not in METHODS:
         raise _unknown("method", cfg.method, METHODS)
-    if cfg.env not in (names := env_names()):
-        raise _unknown("env", cfg.env, names)
+    if cfg.env not in ENV_NAMES:
+        raise _unknown("env", cfg.env, ENV_NAMES)
     if cfg.preset not in PRESETS:
         raise _unknown("preset", cfg.preset, PRESETS)
     cfg = resolve(cfg)

@@ -24,10 +24,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from rsd.dists import tanh_log_prob_from_standard
+
 LOG_STD_MIN = math.log(1e-6)
 LOG_STD_MAX = 2.0
-TANH_EPS = 1e-6
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 Init = Callable[[Tensor], object]
 
@@ -175,26 +175,6 @@ def _linear(in_dim: int, out_dim: int, spectral_norm: bool) -> nn.Linear:
     return SpectralLinear(in_dim, out_dim) if spectral_norm else nn.Linear(in_dim, out_dim)
 
 
-def tanh_normal_log_prob(
-    action: Tensor, mean: Tensor, log_std: Tensor, pre_tanh: Tensor | None = None
-) -> Tensor:
-    """log π(a) of a = tanh(u), u ~ N(mean, exp(log_std)), summed over the last axis.
-
-    With ``pre_tanh`` given (a reparameterised sample) u is used as is; without it u is recovered from the
-    action as ``½·log((1+ε+a)/(1+ε−a))`` (garage's TanhNormal, used by the authors' value estimate).
-    The Jacobian term is ``log(1 − a² + 1e-6)``.
-    """
-    if pre_tanh is None:
-        pre_tanh = 0.5 * torch.log((1.0 + TANH_EPS + action) / (1.0 + TANH_EPS - action))
-    z = (pre_tanh - mean) * torch.exp(-log_std)
-    return _tanh_log_prob_from_standard(z, log_std, action)
-
-
-def _tanh_log_prob_from_standard(z: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
-    normal = -0.5 * z.square() - log_std - _HALF_LOG_2PI
-    return (normal - torch.log(1.0 - action.square() + TANH_EPS)).sum(dim=-1)
-
-
 class _Bf16TanhViaFp32(torch.autograd.Function):
     """tanh of a bf16 CPU tensor computed in fp32 (in place) and rounded: the same bits as ``torch.tanh`` on
     bf16 (checked for every finite bf16 value) and, with tanh's own backward ``tanh_backward(grad, output)``,
@@ -257,7 +237,7 @@ class TanhGaussianPolicy(nn.Module):
         noise = torch.randn_like(mean)
         action = torch.tanh(mean + noise * torch.exp(log_std))
         # (u − μ)/σ is exactly the noise, so use it rather than re-deriving it with rounding error.
-        return action, _tanh_log_prob_from_standard(noise, log_std, action)
+        return action, tanh_log_prob_from_standard(noise, log_std, action)
 
     def mode(self, x: Tensor) -> Tensor:
         return torch.tanh(self(x)[0])
@@ -334,9 +314,3 @@ class Encoder(nn.Module):
         for module in self.modules():
             if isinstance(module, SpectralLinear):
                 module.power_iterations = n
-
-
-def diagonal_normal_log_prob(x: Tensor, mean: Tensor, log_std: Tensor) -> Tensor:
-    """log N(x; mean, diag exp(log_std)²) summed over the last axis (fp32)."""
-    z = (x - mean) * torch.exp(-log_std)
-    return (-0.5 * z.square() - log_std - _HALF_LOG_2PI).sum(dim=-1)

@@ -19,8 +19,9 @@ from torch import Tensor, nn
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.methods.base import adam, finalize_metrics, gradient_step
-from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, tanh_normal_log_prob
+from rsd.dists import tanh_normal_log_prob
+from rsd.nets import TanhGaussianPolicy, TwinQ, autocast
+from rsd.optim import adam, finalize_metrics, gradient_step
 
 
 def soft_target(

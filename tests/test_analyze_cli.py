@@ -8,11 +8,10 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from _analysis_runs import both, cover_evals, goal_evals, write_run
 
 from rsd import cli
 from rsd.analysis import stats
-
-from _analysis_runs import both, cover_evals, goal_evals, write_run
 
 TESTS = Path(__file__).resolve().parent
 

@@ -4,12 +4,11 @@ import json
 
 import polars as pl
 import pytest
+from _analysis_runs import cover_evals, write_config, write_run
 
 from rsd import analysis
 from rsd.storage.results import cover_column
 from rsd.storage.runfiles import sidecar, write_parquet_checked
-
-from _analysis_runs import cover_evals, write_config, write_run
 
 
 def reasons(runs):

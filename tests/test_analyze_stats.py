@@ -5,12 +5,11 @@ import math
 import numpy as np
 import polars as pl
 import pytest
+from _analysis_runs import both, cover_evals, goal_evals, write_run
 
 from rsd import analysis
 from rsd.storage.results import cover_column
 from rsd.storage.runfiles import write_parquet_checked
-
-from _analysis_runs import both, cover_evals, goal_evals, write_run
 
 # Evaluations at epochs 1, 3, 5 → env steps 2000, 4000, 6000.
 RSD_COVERS = {0: {1: 2.0, 3: 4.0, 5: 6.0}, 1: {1: 4.0, 3: 6.0, 5: 8.0}, 2: {1: 3.0, 3: 5.0, 5: 10.0}}

@@ -8,9 +8,9 @@ import pytest
 import torch
 
 import rsd
-from rsd.storage import checkpoint as ck
 from rsd import config as C
 from rsd._core import TransitionBuffer
+from rsd.storage import checkpoint as ck
 from rsd.storage.checkpoint import CheckpointError
 from rsd.storage.runlog import RunDir
 

@@ -10,13 +10,12 @@ import shutil
 
 import polars as pl
 import pytest
+from _analysis_runs import write_run
 
 from rsd import cli
 from rsd.storage.checkpoint import list_checkpoints
 from rsd.storage.runfiles import sidecar
 from tests._tiny_train import tiny_config
-
-from _analysis_runs import write_run
 
 BASE = ["train", "--env", "pointmaze-large", "--method", "metra"]
 

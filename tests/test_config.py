@@ -116,7 +116,7 @@ def test_resolve_keeps_explicit_values():
 def test_every_preset_method_env_validates():
     for preset in C.PRESETS:
         for method in C.METHODS:
-            for env in C.env_names():
+            for env in C.ENV_NAMES:
                 C.validate(C.make_config(preset, method, env))
 
 
@@ -170,16 +170,10 @@ def test_cuda_refused_without_a_gpu(monkeypatch):
         C.validate(cfg)
 
 
-def test_env_names_fall_back_when_envs_cannot_be_imported(monkeypatch):
-    import sys
+def test_config_lists_exactly_the_registered_envs():
+    import rsd.envs
 
-    monkeypatch.setitem(sys.modules, "rsd.envs", None)  # makes `import rsd.envs` raise ImportError
-    assert C.env_names() == C.FALLBACK_ENV_NAMES
-
-
-def test_fallback_env_names_match_the_envs_package():
-    envs = pytest.importorskip("rsd.envs")
-    assert tuple(envs.ENV_NAMES) == C.FALLBACK_ENV_NAMES
+    assert rsd.envs.ENV_NAMES == C.ENV_NAMES
 
 
 # ---------------------------------------------------------------- overrides

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from gymnasium_robotics.envs.maze import maps
 
-from rsd.envs import make_env
 from rsd.envs import antmaze as antmaze_module
+from rsd.envs import make_env
 from rsd.envs import pointmaze as pointmaze_module
 from rsd.envs.maze import LARGE_MAZE, MEDIUM_MAZE
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from rsd.training.collect import Collector
 from rsd.envs import ENV_NAMES, make_env
+from rsd.training.collect import Collector
 
 STEPS = 60
 NUM_ENVS = 3

@@ -10,7 +10,13 @@ import pytest  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from rsd.envs import antmaze_to_pointmaze, draw, maze_geometry, pointmaze_to_antmaze, zero_shot_goals  # noqa: E402
+from rsd.envs import (  # noqa: E402
+    antmaze_to_pointmaze,
+    draw,
+    maze_geometry,
+    pointmaze_to_antmaze,
+    zero_shot_goals,
+)
 
 MAZES = ["pointmaze-large", "antmaze-medium", "antmaze-large"]
 FREE = {"pointmaze-large": 46, "antmaze-medium": 26, "antmaze-large": 46}

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from rsd._core import CoverageGrid
-from rsd.training.collect import Collector
-from rsd.evaluation.cover import PROTOCOLS, cover_coords, rollout, trajectory_cells
 from rsd.cli.smoke import UniformRandomPolicy
+from rsd.evaluation.cover import PROTOCOLS, cover_coords, rollout, trajectory_cells
+from rsd.training.collect import Collector
 
 
 class RecordingPolicy:

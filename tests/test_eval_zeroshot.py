@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from rsd.training.collect import Collector
 from rsd.envs.maze import zero_shot_goals
-from rsd.evaluation.zeroshot import THRESHOLDS, VARIANTS, GoalPolicy, goal_states, reach_goals, score
+from rsd.evaluation.zeroshot import (
+    THRESHOLDS,
+    VARIANTS,
+    GoalPolicy,
+    goal_states,
+    reach_goals,
+    score,
+)
+from rsd.training.collect import Collector
 
 
 class XYMethod:

@@ -6,7 +6,8 @@ import numpy as np
 import torch
 from _train_cfg import OBS_DIM, make_cfg, random_batch
 
-from rsd.methods.dads import DADS, dads_reward, masked_mean, unit_normal_log_prob
+from rsd.dists import unit_normal_log_prob
+from rsd.methods.dads import DADS, dads_reward, masked_mean
 from rsd.methods.diayn import DIAYN
 
 

@@ -8,15 +8,14 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from rsd.dists import diagonal_normal_log_prob, tanh_normal_log_prob
 from rsd.nets import (
     Encoder,
     SpectralLinear,
     TanhGaussianPolicy,
     TwinQ,
     autocast,
-    diagonal_normal_log_prob,
     policy_tanh,
-    tanh_normal_log_prob,
 )
 
 

@@ -15,13 +15,13 @@ from _generator_cfg import make_cfg
 from numpy.testing import assert_allclose
 
 from rsd.config import ConfigError, make_config, validate
+from rsd.dists import tanh_normal_log_prob_of_data
 from rsd.methods.generator import (
     INFO_KEYS,
     SkillGenerator,
     confidence_terms,
     kl_surrogate,
     mixture_log_prob,
-    tanh_normal_log_prob,
 )
 
 READY_EPOCH = 3  # buffer ready during epoch 2 => epoch 3 is the first generator epoch (docs/reference.md §3)
@@ -36,7 +36,7 @@ def run_epochs(gen, epochs, regret=first_coordinate, start=0, ready_epoch=READY_
     rng = np.random.default_rng(seed + start)
     log = []
     for epoch in range(start, start + epochs):
-        skills, info = gen.select_skills(epoch >= ready_epoch, regret)
+        skills, info, _ = gen.select_skills(epoch >= ready_epoch, regret)
         finals = np.tanh(0.5 * skills + 0.1 * rng.standard_normal(skills.shape)).astype(np.float32)
         gen.record_final_states(finals)
         log.append((epoch, skills, info))
@@ -75,7 +75,7 @@ def test_pre_ready_skills_are_unit_vectors_and_touch_nothing(dim):
         raise AssertionError("regret must not be called before the buffer is ready")
 
     for _ in range(5):
-        skills, info = gen.select_skills(False, never)
+        skills, info, _ = gen.select_skills(False, never)
         assert skills.shape == (16, dim) and skills.dtype == np.float32
         assert_allclose(np.linalg.norm(skills, axis=1), 1.0, rtol=1e-6)
         assert info["stage_boundary"] == 0.0 and math.isnan(info["gen_loss"])
@@ -150,7 +150,7 @@ def test_each_stage_starts_from_the_reset_generator_with_a_fresh_adam():
     firsts = []
     for epoch in range(25):
         before = len(recorder.calls)
-        skills, info = gen.select_skills(epoch >= READY_EPOCH, recorder)
+        skills, info, _ = gen.select_skills(epoch >= READY_EPOCH, recorder)
         gen.record_final_states(np.tanh(skills))
         if info["stage_boundary"]:
             assert len(recorder.calls) - before == 5
@@ -284,7 +284,7 @@ def test_final_state_lists_follow_the_authors_bookkeeping():
             assert set(state["new_trial"].numpy().ravel()) == {0.07}
             assert set(np.round(state["last_trial"].numpy().ravel(), 6)) == {0.05, 0.06}
             assert set(np.round(state["stage_states"].numpy().ravel(), 6)) == {0.06, 0.07}
-        skills, info = gen.select_skills(epoch >= READY_EPOCH, first_coordinate)
+        skills, info, _ = gen.select_skills(epoch >= READY_EPOCH, first_coordinate)
         if epoch == 6:
             assert info["stage_boundary"] == 1.0
             assert len(gen.state_dict()["last_trial"]) == 0 and len(gen.state_dict()["stage_states"]) == 0
@@ -301,7 +301,7 @@ def test_chunked_confidence_equals_the_authors_reshape_and_re_view():
     mu = torch.randn(dim, requires_grad=True)
     sigma = (torch.rand(dim) * 0.4 + 0.1).requires_grad_(True)
 
-    ours = confidence_terms(tanh_normal_log_prob(points, mu, sigma), batch, "chunked")
+    ours = confidence_terms(tanh_normal_log_prob_of_data(points, mu, sigma), batch, "chunked")
     ours.sum().backward()
     our_grads = mu.grad.clone(), sigma.grad.clone()
     mu.grad, sigma.grad = None, None
@@ -335,15 +335,15 @@ def test_tanh_normal_log_prob_matches_the_reference_and_stays_finite_at_the_edge
     mu, sigma = torch.tensor([0.3, -0.2]), torch.tensor([0.3, 0.5])
     x = torch.tensor([[0.1, -0.4], [0.99, -0.999], [1.0, -1.0]])
     assert_allclose(
-        tanh_normal_log_prob(x, mu, sigma).numpy(), reference_tanh_log_prob(x, mu, sigma).numpy(), rtol=1e-5
+        tanh_normal_log_prob_of_data(x, mu, sigma).numpy(), reference_tanh_log_prob(x, mu, sigma).numpy(), rtol=1e-5
     )
-    assert torch.isfinite(tanh_normal_log_prob(torch.tensor([[1.2, -3.0]]), mu, sigma)).all()
+    assert torch.isfinite(tanh_normal_log_prob_of_data(torch.tensor([[1.2, -3.0]]), mu, sigma)).all()
     # At interior points it is the change-of-variables density of tanh(N(mu, sigma)).
     exact = torch.distributions.TransformedDistribution(
         torch.distributions.Independent(torch.distributions.Normal(mu.double(), sigma.double()), 1),
         [torch.distributions.TanhTransform()],
     ).log_prob(x[:1].double())
-    ours = tanh_normal_log_prob(x[:1].double(), mu.double(), sigma.double())
+    ours = tanh_normal_log_prob_of_data(x[:1].double(), mu.double(), sigma.double())
     assert_allclose(ours.numpy(), exact.numpy(), atol=1e-5)
 
 
@@ -394,7 +394,7 @@ def test_mc_kl_mode_pushes_q_away_from_the_window():
         window = torch.randn(20000, 2) * 0.3  # the initial window Normal(0, 0.3)
         window = window.clamp(-1 + 1e-6, 1 - 1e-6)
         log_p = mixture_log_prob(window, torch.zeros(1, 2), torch.full((1, 2), 0.3))
-        return (log_p - tanh_normal_log_prob(window, mu, sigma)).mean().item()
+        return (log_p - tanh_normal_log_prob_of_data(window, mu, sigma)).mean().item()
 
     mu, sigma = gen.generator_params()
     assert mc_kl(mu, sigma) > mc_kl(torch.zeros(2), torch.full((2,), 0.3)) + 0.1
@@ -552,8 +552,8 @@ def test_one_generator_step_matches_the_loss_written_out_by_hand():
     stage_states = gen.state_dict()["stage_states"].double()
     window = gen.population_members()
     recorder = Recorder(gen)
-    _, info = gen.select_skills(True, recorder)
-    assert info["stage_boundary"] == 1.0 and len(recorder.calls) == 1
+    _, info, stage_ended = gen.select_skills(True, recorder)
+    assert info["stage_boundary"] == 1.0 and stage_ended and len(recorder.calls) == 1
     z = recorder.calls[0]["z"].double()
 
     mu = torch.zeros(2, dtype=torch.float64, requires_grad=True)

@@ -5,7 +5,7 @@ import math
 
 import pytest
 import torch
-from _train_cfg import ACTION_DIM, OBS_DIM, SKILL_DIM, DEFAULTS
+from _train_cfg import ACTION_DIM, DEFAULTS, OBS_DIM, SKILL_DIM
 
 from rsd.config import ConfigError, auto_value, make_config, resolve, resolved
 from rsd.methods import make_method

@@ -9,8 +9,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from rsd.viz import plots
 from rsd.envs.maze import maze_geometry, zero_shot_goals
+from rsd.viz import plots
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MAZES = ["pointmaze-large", "antmaze-medium", "antmaze-large"]

@@ -8,7 +8,7 @@ import pytest
 import torch
 from _train_cfg import ACTION_DIM, OBS_DIM, SKILL_DIM, make_cfg, random_batch
 
-from rsd.methods.base import finalize_metrics
+from rsd.optim import finalize_metrics
 from rsd.sac import SAC, soft_target
 
 

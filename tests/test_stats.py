@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from rsd.analysis import stats
+
+
 def test_bootstrap_interval_brackets_the_mean_and_stays_within_the_values():
     values = [18.0, 35.0, 42.0, 30.0, 44.0]
     low, high = stats.bootstrap_mean_ci(values)

@@ -11,9 +11,8 @@ from pathlib import Path
 
 import polars as pl
 
-from rsd import cli
+from rsd import cli, sweep
 from rsd import config as C
-from rsd import sweep
 from tests._tiny_train import tiny_config
 
 PER_EPOCH = 4 * 50

@@ -6,9 +6,8 @@ import sys
 
 import pytest
 
-from rsd import cli
+from rsd import cli, sweep
 from rsd import config as C
-from rsd import sweep
 from rsd.config import ConfigError
 from rsd.storage.runlog import RunDir
 

@@ -33,12 +33,12 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from rsd.training.collect import Collector
+from rsd.cli.smoke import UniformRandomPolicy
 from rsd.config import make_config
 from rsd.evaluation.cover import cover_coords
 from rsd.storage.runlog import RunDir
-from rsd.cli.smoke import UniformRandomPolicy
 from rsd.sweep import SweepRun, run_local
+from rsd.training.collect import Collector
 
 EPOCHS = 40
 EVAL_EVERY = 10

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from rsd import cli
-from rsd.storage.checkpoint import list_checkpoints
 from rsd.methods.metra import METRA
+from rsd.storage.checkpoint import list_checkpoints
 from rsd.training.trainer import TrainingDiverged, train
 from tests._tiny_train import tiny_config
 

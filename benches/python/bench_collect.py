@@ -35,8 +35,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from rsd.training.collect import Collector, _BatchStepper
 from rsd.envs import make_env
+from rsd.training.collect import Collector, _BatchStepper
 
 NUM_ENVS = 16
 STEPS = 300

@@ -86,7 +86,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from rsd.config import ConfigError, apply_overrides, make_config, parse_override, resolve, validate
+from rsd.config import (
+    ConfigError,
+    apply_overrides,
+    make_config,
+    parse_override,
+    resolve,
+    validate,
+)
 
 SIZES = ("cpu", "paper")
 METHODS = ("sb3", "metra", "rsd")
@@ -338,8 +345,8 @@ def rsd_cover_coords(trainer: Any, cfg: Any, seed: int, evaluations: int) -> tup
     """Mean CoverCoords (authors protocol: 100 trajectories, skills ~ U[-1, 1]^d) of the trained policy over
     ``evaluations`` evaluation seeds, and each one; on its own seeded envs inside a forked torch RNG, outside
     the timing. One evaluation of a fixed policy scatters by several cells, hence the mean."""
-    from rsd.training.collect import Collector
     from rsd.evaluation.cover import cover_coords
+    from rsd.training.collect import Collector
 
     devices = [trainer.device] if trainer.device.type == "cuda" else []
     values = []

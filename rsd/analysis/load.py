@@ -26,7 +26,6 @@ from rsd.storage.results import (
 )
 from rsd.storage.runfiles import RunFileError, verify
 
-
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
 #: Columns added to the metrics and eval frames from config.json.

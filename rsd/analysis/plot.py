@@ -9,8 +9,6 @@ from typing import Any
 
 import polars as pl
 
-
-
 # ---------------------------------------------------------------- plot
 
 

@@ -8,13 +8,19 @@ from typing import Any
 
 import polars as pl
 
+from rsd.analysis.load import (
+    ALIGN_RULES,
+    LEGACY_COVER_COLUMN,
+    RUN_KEY,
+    STATUS_COLUMNS,
+    AnalysisError,
+    Runs,
+)
+from rsd.analysis.stats import bootstrap_mean_ci, paired_test
 from rsd.storage.results import (
     COVER_PROTOCOLS,
     cover_column,
 )
-from rsd.analysis.stats import bootstrap_mean_ci, paired_test
-from rsd.analysis.load import ALIGN_RULES, LEGACY_COVER_COLUMN, RUN_KEY, STATUS_COLUMNS, AnalysisError, Runs
-
 
 # ---------------------------------------------------------------- statistics helpers
 

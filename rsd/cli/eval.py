@@ -50,7 +50,11 @@ def add_parser(sub: Any) -> None:
 
 
 def _checkpoints(run_dir: str, spec: str | None) -> list[int | None]:
-    from rsd.storage.checkpoint import CheckpointError, checkpoint_epoch, list_checkpoints
+    from rsd.storage.checkpoint import (
+        CheckpointError,
+        checkpoint_epoch,
+        list_checkpoints,
+    )
 
     if spec is None:
         return [None]
@@ -69,8 +73,8 @@ def _checkpoints(run_dir: str, spec: str | None) -> list[int | None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rsd.storage.checkpoint import CheckpointError
     from rsd.config import ConfigError, validate_device
+    from rsd.storage.checkpoint import CheckpointError
     from rsd.storage.runlog import RunDir, RunDirError
 
     try:
@@ -88,10 +92,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace, epochs: list[int | None]) -> int:
+    from rsd.evaluation.run import EvalRequest, evaluate_run
     from rsd.storage.checkpoint import CheckpointError
     from rsd.storage.runlog import RunDirError
-
-    from rsd.evaluation.run import EvalRequest, evaluate_run
 
     request = EvalRequest(
         protocols=list(COVER_PROTOCOLS) if args.protocol == "all" else [args.protocol],

@@ -87,7 +87,7 @@ def _add_train(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     # Defaults are None so that "given" can be told from "not given" (needed for --resume).
-    p.add_argument("--env", help=f"environment: {', '.join(config_mod.FALLBACK_ENV_NAMES)}")
+    p.add_argument("--env", help=f"environment: {', '.join(config_mod.ENV_NAMES)}")
     p.add_argument("--method", help=f"algorithm: {', '.join(config_mod.METHODS)}")
     p.add_argument("--preset", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")
     p.add_argument("--seed", help="random seed (default 0)")

@@ -37,7 +37,7 @@ def add_parser(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--env", required=True,
-                   help=f"comma-separated environments: {', '.join(config_mod.FALLBACK_ENV_NAMES)}")
+                   help=f"comma-separated environments: {', '.join(config_mod.ENV_NAMES)}")
     p.add_argument("--method", required=True, help=f"comma-separated algorithms: {', '.join(config_mod.METHODS)}")
     p.add_argument("--seeds", default="0", help="seeds: 0-2 (inclusive range), 0,3,5, or a mix (default 0)")
     p.add_argument("--preset", default="cpu", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")

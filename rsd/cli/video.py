@@ -38,8 +38,8 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rsd.agent import load
-    from rsd.storage.checkpoint import CheckpointError
     from rsd.config import ConfigError
+    from rsd.storage.checkpoint import CheckpointError
     from rsd.storage.results import PICTURES_DIR
     from rsd.storage.runlog import RunDir, RunDirError
 

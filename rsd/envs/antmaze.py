@@ -19,11 +19,17 @@ from __future__ import annotations
 import os
 import tempfile
 from xml.etree import ElementTree
+
 import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, remove_quietly
+from rsd.envs._base import (
+    D4RLFrameEnv,
+    FloatArray,
+    import_gymnasium_robotics_quietly,
+    remove_quietly,
+)
 from rsd.envs.maze import ANTMAZE_LARGE, ANTMAZE_MEDIUM, MazeGeometry
 
 GYMNASIUM_ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")

@@ -12,7 +12,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, remove_quietly
+from rsd.envs._base import (
+    D4RLFrameEnv,
+    FloatArray,
+    import_gymnasium_robotics_quietly,
+    remove_quietly,
+)
 from rsd.envs.maze import POINTMAZE_LARGE, MazeGeometry
 
 #: RSD's `reset_to_location([0.9, 0.9])` (docs/reference.md §1.1), inside the start cell whose centre is (0.8, 0.8).

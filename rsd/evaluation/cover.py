@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rsd._core import CoverageGrid
-from rsd.training.collect import Collector, Policy
 from rsd.storage.results import COVER_PROTOCOLS
+from rsd.training.collect import Collector, Policy
 
 #: A skill prior: (number of skills, rng) → float32 array [n, d].
 Prior = Callable[[int, np.random.Generator], np.ndarray]

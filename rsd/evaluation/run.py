@@ -19,14 +19,25 @@ import polars as pl
 import torch
 
 from rsd.agent import load, population_of, sample_population
-from rsd.training.collect import Collector
 from rsd.config import TrainConfig
 from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
-from rsd.storage.results import (EVAL_FILE, EVAL_KEY, POPULATION_FILE, cover_column, eval_schema,
-                         population_schema)
-from rsd.storage.runlog import RunDirError
-from rsd.storage.runfiles import RunFileError, read_parquet_checked, verify, write_parquet_checked
 from rsd.evaluation.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
+from rsd.storage.results import (
+    EVAL_FILE,
+    EVAL_KEY,
+    POPULATION_FILE,
+    cover_column,
+    eval_schema,
+    population_schema,
+)
+from rsd.storage.runfiles import (
+    RunFileError,
+    read_parquet_checked,
+    verify,
+    write_parquet_checked,
+)
+from rsd.storage.runlog import RunDirError
+from rsd.training.collect import Collector
 
 #: Seeds of the evaluation streams (fixed, so every checkpoint of every run sees the same skills and goals).
 EVAL_SKILL_SEED, EVAL_ENV_SEED, EVAL_GOAL_SEED = 12345, 23456, 0

@@ -28,10 +28,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from rsd.training.collect import Collector
 from rsd.envs.maze import zero_shot_goals
 from rsd.evaluation.cover import Rollouts, pad_rows, rollout
 from rsd.storage.results import GOAL_PROTOCOLS, SUCCESS_RULES
+from rsd.training.collect import Collector
 
 #: Zero-shot variants of each method (the first is the one a summary reports).
 VARIANTS: dict[str, tuple[str, ...]] = {

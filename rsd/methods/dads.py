@@ -17,19 +17,15 @@ from torch import Tensor, nn
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
+from rsd.dists import unit_normal_log_prob
+from rsd.methods.base import Method, gaussian_skills
 from rsd.nets import MLP, Encoder
+from rsd.optim import adam, finalize_metrics, gradient_step
 
 BATCHNORM_MOMENTUM = 0.01
 LOG_RATIO_CLIP = 50.0
 # Rows per skill-dynamics forward when scoring the L alternative skills (bounds the activation memory).
 ALT_CHUNK_ROWS = 32768
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-
-
-def unit_normal_log_prob(x: Tensor, mean: Tensor) -> Tensor:
-    """log N(x; mean, I) summed over the last axis."""
-    return (-0.5 * (x - mean).square() - _HALF_LOG_2PI).sum(dim=-1)
 
 
 def dads_reward(log_q: Tensor, alt_log_q: Tensor) -> Tensor:

@@ -10,8 +10,10 @@ from torch import Tensor
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.methods.base import Method, adam, finalize_metrics, gaussian_skills, gradient_step
-from rsd.nets import Encoder, diagonal_normal_log_prob
+from rsd.dists import diagonal_normal_log_prob
+from rsd.methods.base import Method, gaussian_skills
+from rsd.nets import Encoder
+from rsd.optim import adam, finalize_metrics, gradient_step
 
 
 class DIAYN(Method):

@@ -37,7 +37,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -45,16 +45,20 @@ from torch import Tensor
 
 from rsd._core import Population, SeenBuffer
 from rsd.config import CONFIDENCE_MODES, EXPLORE_TYPES, KL_MODES, STAGE_RULES  # noqa: F401 (the generator's switches)
+from rsd.dists import (
+    HALF_LOG_2PI,
+    normal_log_prob,
+    tanh_inverse_and_log_jacobian,
+    tanh_normal_log_prob_of_data,
+)
 
 RegretFn = Callable[[Tensor], "Tensor | tuple[Tensor, Tensor]"]
 
-TANH_EPS = 1e-6  # garage TanhNormal.log_prob's epsilon (atanh and the Jacobian term)
 REGRET_STD_EPS = 1e-6  # R_hat = (R - mean) / (std + 1e-6), docs/reference.md §7.3 step 4
 MC_KL_CLAMP = 1.0 - 1e-6  # window samples are clamped into the open cube q lives on (docs/reference.md §15.5)
 SKILL_CLAMP = (-1.0, 1.0)  # skills are ψ-space targets in the cube (docs/reference.md §7.4 step 3)
 ENTROPY_SAMPLES = 1000
 ENTROPY_SEED = 0
-_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 _SEED_BOUND = 2**63
 
 STATE_FORMAT = "rsd.SkillGenerator"
@@ -79,31 +83,6 @@ INFO_KEYS = (
 # ----------------------------------------------------------------------------------------------
 # Densities (pure functions of tensors; exposed for the tests and for diagnostics)
 # ----------------------------------------------------------------------------------------------
-
-
-def normal_log_prob(x: Tensor, mean: Tensor, std: Tensor) -> Tensor:
-    """Diagonal Normal log-density summed over the last axis (broadcasting)."""
-    return (-0.5 * ((x - mean) / std) ** 2 - torch.log(std) - _LOG_SQRT_2PI).sum(-1)
-
-
-def tanh_inverse_and_log_jacobian(x: Tensor, eps: float = TANH_EPS) -> tuple[Tensor, Tensor]:
-    """``(u, J)`` for garage's TanhNormal log-prob of data ``x [..., d]``: ``log q = log N(u) - J``.
-
-    ``u = atanh(x)`` as garage computes it, ``0.5 log((1 + eps + x) / (1 + eps - x))``, and
-    ``J = Σ log(clip(1 - x², 0, 1) + eps)``. ``x`` is clipped to [-1, 1] first so both stay finite
-    (ψ = tanh(·) can round to ±1 in float32). Neither depends on the generator's parameters, so
-    they can be computed once per stage for the stored final states.
-    """
-    x = x.clamp(-1.0, 1.0)
-    u = 0.5 * torch.log((1.0 + eps + x) / (1.0 + eps - x))
-    log_jacobian = torch.log((1.0 - x * x).clamp(0.0, 1.0) + eps).sum(-1)
-    return u, log_jacobian
-
-
-def tanh_normal_log_prob(x: Tensor, mu: Tensor, sigma: Tensor, eps: float = TANH_EPS) -> Tensor:
-    """log TanhNormal(mu, sigma) at data ``x`` via atanh, docs/reference.md §2 policy row (garage formula)."""
-    u, log_jacobian = tanh_inverse_and_log_jacobian(x, eps)
-    return normal_log_prob(u, mu, sigma) - log_jacobian
 
 
 def mixture_log_prob(z: Tensor, means: Tensor, stds: Tensor) -> Tensor:
@@ -214,6 +193,14 @@ class _StepStats:
     regret: float
 
 
+class SkillSelection(NamedTuple):
+    """What :meth:`SkillGenerator.select_skills` chose for one epoch."""
+
+    skills: np.ndarray  # float32 [B, d]
+    info: dict[str, float]  # metrics (docs/reference.md §7.7); NaN where not computed this epoch
+    stage_ended: bool  # a stage boundary happened this epoch: the trainer snapshots its agent
+
+
 class SkillGenerator:
     """RSD's skill generator q_θ = TanhNormal(mu, sigma) plus the population window P_z.
 
@@ -295,8 +282,9 @@ class SkillGenerator:
 
     # ---- the epoch hooks ------------------------------------------------------------------
 
-    def select_skills(self, buffer_ready: bool, regret: RegretFn | None) -> tuple[np.ndarray, dict[str, float]]:
-        """This epoch's B skills, float32 ``[B, d]``, and the info dict (docs/reference.md §7.7).
+    def select_skills(self, buffer_ready: bool, regret: RegretFn | None) -> SkillSelection:
+        """This epoch's B skills, float32 ``[B, d]``, the info dict (docs/reference.md §7.7) and whether a stage
+        ended (the trainer then snapshots its agent).
 
         ``regret(z [B, d]) -> R [B]`` (or ``(R, V)``, then ``gen_value`` = mean V) is only called at
         stage boundaries; it must not need gradients.
@@ -322,7 +310,7 @@ class SkillGenerator:
         info["population_size"] = float(len(self._population))
         if math.isnan(info["population_entropy"]):
             info["population_entropy"] = self._uniform_population_entropy()
-        return skills, info
+        return SkillSelection(skills, info, stage_ended=info["stage_boundary"] == 1.0)
 
     def record_final_states(self, psi_final: np.ndarray) -> None:
         """ψ of each path's last observation, ``[B, d]``, after this epoch's rollouts (docs/reference.md §7.5).
@@ -495,7 +483,7 @@ class SkillGenerator:
         mu, sigma = self._mu, self._sigma()
         z = torch.tanh(mu + sigma * self._noise(s.batch))  # reparameterised: gradient into μ, σ
         z_data = z.detach()
-        log_q = tanh_normal_log_prob(z_data, mu, sigma)  # q at stopgrad(z), gradient into θ only
+        log_q = tanh_normal_log_prob_of_data(z_data, mu, sigma)  # q at stopgrad(z), gradient into θ only
         r, value = self._call_regret(regret, z_data)
         r_hat = (r - r.mean()) / (r.std() + REGRET_STD_EPS)
 
@@ -506,7 +494,7 @@ class SkillGenerator:
         else:
             window_samples = self._window_samples(means, stds)
             log_p_window = mixture_log_prob(window_samples, means, stds)
-            kl_mean = (log_p_window - tanh_normal_log_prob(window_samples, mu, sigma)).mean()
+            kl_mean = (log_p_window - tanh_normal_log_prob_of_data(window_samples, mu, sigma)).mean()
             policy_loss = (-log_q * r_hat).mean() - s.gen_kl_weight * kl_mean
 
         log_q_points = normal_log_prob(conf_u, mu, sigma) - conf_log_jacobian
@@ -522,7 +510,7 @@ class SkillGenerator:
 
         if not keep_stats:
             return None
-        entropy = (0.5 + _LOG_SQRT_2PI + torch.log(sigma.detach())).sum()
+        entropy = (0.5 + HALF_LOG_2PI + torch.log(sigma.detach())).sum()
         return _StepStats(
             loss=float(loss.detach()),
             log_q=float(log_q.detach().mean()),

@@ -10,15 +10,9 @@ from torch import Tensor
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.methods.base import (
-    Method,
-    Scalar,
-    adam,
-    finalize_metrics,
-    gradient_step,
-    unit_vector_skills,
-)
+from rsd.methods.base import Method, unit_vector_skills
 from rsd.nets import Encoder
+from rsd.optim import Scalar, adam, finalize_metrics, gradient_step
 
 
 def inner_product_reward(phi_s: Tensor, phi_next: Tensor, skills: Tensor) -> Tensor:

@@ -26,7 +26,14 @@ Each run writes its stdout and stderr (progress lines, the trainer's messages, a
 line per run as it ends (:meth:`RunResult.line`).
 """
 
-from rsd.sweep.local import describe_plan, run_local, split_finished, summary, threads_per_run, with_threads
+from rsd.sweep.local import (
+    describe_plan,
+    run_local,
+    split_finished,
+    summary,
+    threads_per_run,
+    with_threads,
+)
 from rsd.sweep.plan import (
     FLAG_FIELDS,
     LOCK_DIR,
@@ -42,7 +49,14 @@ from rsd.sweep.plan import (
     plan_sweep,
     target_epochs,
 )
-from rsd.sweep.run import RunResult, final_cover_coords, last_line, redirect_output, run_lock, run_one
+from rsd.sweep.run import (
+    RunResult,
+    final_cover_coords,
+    last_line,
+    redirect_output,
+    run_lock,
+    run_one,
+)
 
 __all__ = [
     "ExistingRun",

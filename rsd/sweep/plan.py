@@ -13,7 +13,6 @@ from rsd import config as config_mod
 from rsd.config import ConfigError, TrainConfig
 from rsd.storage.runlog import check_out_folder
 
-
 LOG_FILE = "train.log"
 LOCK_DIR = ".sweep-locks"
 #: Flags of the sweep command that set these fields; ``--set`` must not set them too.
@@ -172,7 +171,12 @@ def newest_checkpoint_epoch(run_dir: Path, digest: str) -> int:
 
     File hashes are not recomputed (replay buffers can be large); `train` verifies them fully when it resumes.
     """
-    from rsd.storage.checkpoint import CheckpointError, checkpoint_epoch, list_checkpoints, verify_checkpoint
+    from rsd.storage.checkpoint import (
+        CheckpointError,
+        checkpoint_epoch,
+        list_checkpoints,
+        verify_checkpoint,
+    )
 
     for path in reversed(list_checkpoints(run_dir)):
         try:

@@ -19,7 +19,6 @@ from rsd import config as config_mod
 from rsd.config import TrainConfig
 from rsd.sweep.plan import LOCK_DIR, LOG_FILE, SweepRun, decide, target_epochs
 
-
 # ---------------------------------------------------------------- running one run
 
 

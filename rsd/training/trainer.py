@@ -25,7 +25,20 @@ import numpy as np
 import torch
 
 from rsd._core import CoverageGrid, TransitionBuffer
+from rsd.agent import build_agent
 from rsd.batch import Batch
+from rsd.config import TrainConfig, resolve, validate
+from rsd.envs import make_env
+from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
+from rsd.evaluation.run import store as store_evaluation
+from rsd.seeds import (
+    BUFFER_STREAM,
+    ENV_STREAM,
+    EVAL_STREAM,
+    PRIOR_STREAM,
+    REGRET_S0_STREAM,
+    stream_seed,
+)
 from rsd.storage.checkpoint import (
     CheckpointError,
     checkpoint_epoch,
@@ -35,17 +48,18 @@ from rsd.storage.checkpoint import (
     read_manifest,
     save_checkpoint,
 )
-from rsd.training.collect import Collector
-from rsd.config import TrainConfig, resolve, validate
-from rsd.training.diagnostics import representation_spread, weight_evenness
-from rsd.envs import make_env
-from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
-from rsd.evaluation.run import store as store_evaluation
-from rsd.storage.results import DISCARDED_DIR, EVAL_FILE, METRICS_FILE, PICTURES_DIR, POPULATION_FILE
-from rsd.agent import build_agent
+from rsd.storage.results import (
+    DISCARDED_DIR,
+    EVAL_FILE,
+    METRICS_FILE,
+    PICTURES_DIR,
+    POPULATION_FILE,
+)
 from rsd.storage.runfiles import remove_stale_temporaries
 from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
-from rsd.seeds import BUFFER_STREAM, ENV_STREAM, EVAL_STREAM, PRIOR_STREAM, REGRET_S0_STREAM, stream_seed
+from rsd.training.collect import Collector
+from rsd.training.diagnostics import representation_spread, weight_evenness
+
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
@@ -119,8 +133,8 @@ class Trainer:
 
     def choose_skills(self) -> tuple[np.ndarray, dict[str, float]]:
         if self.generator is not None:
-            skills, info = self.generator.select_skills(self.buffer_ready, self.regret)
-            if info.get("stage_boundary", 0.0) == 1.0:
+            skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, self.regret)
+            if stage_ended:
                 self.last_agent = self.agent.snapshot()
             # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
             return np.asarray(skills, np.float32), {k: v for k, v in info.items() if not math.isnan(v)}

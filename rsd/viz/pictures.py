@@ -17,9 +17,9 @@ import numpy as np
 import polars as pl
 import torch
 
-from rsd.viz import plots
 from rsd.config import TrainConfig
 from rsd.storage.results import METRICS_FILE, PICTURES_DIR, POPULATION_FILE
+from rsd.viz import plots
 
 #: At most this many epochs are drawn in population.png (evenly spread, the latest always included).
 MAX_POPULATION_PANELS = 6
