@@ -11,9 +11,9 @@
 
 use rayon::prelude::*;
 
-use crate::core_err;
 use crate::error::CoreResult;
 use crate::rng::Rng;
+use crate::{core_err, format_err};
 
 const HALF_LN_TAU: f64 = 0.918_938_533_204_672_8; // 0.5 * ln(2π)
 
@@ -36,6 +36,35 @@ pub struct Population {
     weights: Vec<f64>,
     ids: Vec<u64>,
     next_id: u64,
+}
+
+/// The tag and version of a population snapshot (the checkpoint's `to_dict` form).
+pub const SNAPSHOT_FORMAT: &str = "rsd.Population";
+pub const SNAPSHOT_VERSION: i64 = 1;
+/// The keys of a snapshot: the tag, the version and one per field of [`PopulationParts`].
+pub const SNAPSHOT_KEYS: [&str; 11] = [
+    "format",
+    "version",
+    "dim",
+    "max_size",
+    "dedup_threshold",
+    "min_weight_factor",
+    "means",
+    "stds",
+    "weights",
+    "ids",
+    "next_id",
+];
+
+/// `Ok` when a snapshot's tag and version are ones this build reads.
+pub fn check_snapshot_header(format: &str, version: i64) -> CoreResult<()> {
+    if format != SNAPSHOT_FORMAT {
+        return format_err!("format: expected '{SNAPSHOT_FORMAT}', got '{format}'");
+    }
+    if version != SNAPSHOT_VERSION {
+        return format_err!("version: this build reads version {SNAPSHOT_VERSION}, got {version}");
+    }
+    Ok(())
 }
 
 /// Everything a checkpoint needs to rebuild a [`Population`]; [`Population::from_parts`] validates it.
@@ -611,6 +640,19 @@ impl Population {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn snapshot_header_accepts_only_this_format_and_version() {
+        assert!(
+            super::check_snapshot_header(super::SNAPSHOT_FORMAT, super::SNAPSHOT_VERSION).is_ok()
+        );
+        let wrong_tag = super::check_snapshot_header("rsd.TransitionBuffer", 1).unwrap_err();
+        assert!(wrong_tag
+            .to_string()
+            .contains("format: expected 'rsd.Population'"));
+        let newer = super::check_snapshot_header(super::SNAPSHOT_FORMAT, 2).unwrap_err();
+        assert!(newer.to_string().contains("reads version 1, got 2"));
+    }
+
     use super::*;
 
     fn pop2() -> Population {

@@ -13,23 +13,10 @@ use pyo3::types::{PyDict, PyString, PyTuple};
 use super::convert::{
     count_arg, float_matrix, float_vector, non_negative_int, to_numpy_2d, type_name, Matrix,
 };
-use crate::population::{Population as Core, PopulationParts};
-
-const FORMAT: &str = "rsd.Population";
-const VERSION: i64 = 1;
-const DICT_KEYS: [&str; 11] = [
-    "format",
-    "version",
-    "dim",
-    "max_size",
-    "dedup_threshold",
-    "min_weight_factor",
-    "means",
-    "stds",
-    "weights",
-    "ids",
-    "next_id",
-];
+use crate::population::{
+    check_snapshot_header, Population as Core, PopulationParts, SNAPSHOT_FORMAT, SNAPSHOT_KEYS,
+    SNAPSHOT_VERSION,
+};
 
 /// The skill-generator population P_z: diagonal-Gaussian components with stable integer ids and
 /// mixture weights (uniform after every add/remove, as the authors' `p_win`).
@@ -339,8 +326,8 @@ impl Population {
         let inner = self.inner.read(py);
         let p = &*inner;
         let d = PyDict::new(py);
-        d.set_item("format", FORMAT)?;
-        d.set_item("version", VERSION)?;
+        d.set_item("format", SNAPSHOT_FORMAT)?;
+        d.set_item("version", SNAPSHOT_VERSION)?;
         d.set_item("dim", p.dim())?;
         d.set_item("max_size", p.max_size())?;
         d.set_item("dedup_threshold", p.dedup_threshold())?;
@@ -368,7 +355,7 @@ impl Population {
         for key in d.keys() {
             let known = key
                 .extract::<String>()
-                .is_ok_and(|k| DICT_KEYS.contains(&k.as_str()));
+                .is_ok_and(|k| SNAPSHOT_KEYS.contains(&k.as_str()));
             if !known {
                 return Err(PyValueError::new_err(format!(
                     "from_dict: unknown key {} (expected the keys of Population.to_dict())",
@@ -376,18 +363,9 @@ impl Population {
                 )));
             }
         }
-        let format: String = dict_value(d, "format", &format!("'{FORMAT}'"))?;
-        if format != FORMAT {
-            return Err(PyValueError::new_err(format!(
-                "format: expected '{FORMAT}', got '{format}'"
-            )));
-        }
+        let format: String = dict_value(d, "format", &format!("'{SNAPSHOT_FORMAT}'"))?;
         let version: i64 = dict_value(d, "version", "an int")?;
-        if version != VERSION {
-            return Err(PyValueError::new_err(format!(
-                "version: this build reads version {VERSION}, got {version}"
-            )));
-        }
+        check_snapshot_header(&format, version)?;
         let dim: usize = dict_value(d, "dim", "a positive int")?;
         let ids: Vec<u64> = dict_value(d, "ids", "a list of non-negative ints")?;
         let k = ids.len();
