@@ -1,7 +1,7 @@
 """What a run folder holds for analysis: file names and the columns of the evaluation tables.
 
 This module imports neither torch nor the Rust core, so `rsd analyze` stays light. It is the contract
-between the writers (`rsd.training.trainer`, `rsd.evaluation.cover`) and the readers (`rsd.analysis`, `rsd.viz.plots`).
+between the writers (`rsd.training.trainer`, `rsd.evaluation.run`) and the readers (`rsd.analysis`, `rsd.viz.plots`).
 
 Files of one run folder (see also `rsd.storage.runlog`)::
 
