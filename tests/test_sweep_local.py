@@ -7,6 +7,7 @@ Every run is a spawned process (a few seconds of imports each), so the configura
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import polars as pl
@@ -87,3 +88,55 @@ def test_exit_code_is_1_when_a_run_fails(tmp_path, capsys):
     text = capsys.readouterr().out
     assert code == 1, text
     assert "[1/1] failed" in text and "sweep: 0 ok, 1 failed" in text
+
+
+def _children(pid: int) -> set[int]:
+    """The pids whose parent is ``pid`` (Linux /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigterm_stops_the_workers_instead_of_leaving_them_training(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "runs"
+    argv = [sys.executable, "-m", "rsd", "sweep", "--env", "pointmaze-large", "--method", "metra", "--seeds", "0-1",
+            "--jobs", "2", "--steps", str(10_000 * PER_EPOCH), "--out", str(out), "--set", *TINY_SETS]
+    sweep_proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(list(out.glob("*/metrics.csv"))) < 2:
+            workers |= {p for p in _children(sweep_proc.pid) if _alive(p)}
+            time.sleep(0.5)
+        assert len(list(out.glob("*/metrics.csv"))) == 2, "both runs should be training"
+        workers |= {p for p in _children(sweep_proc.pid) if _alive(p)}
+        assert len(workers) >= 2
+        sweep_proc.send_signal(signal.SIGTERM)
+        text, _ = sweep_proc.communicate(timeout=90)
+        assert sweep_proc.returncode == 130, text
+        assert "interrupted" in text and "run the same command again" in text
+        assert not [p for p in workers if _alive(p)], "workers outlived the sweep"
+    finally:  # whatever failed above, leave no process behind
+        for pid in [sweep_proc.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        sweep_proc.wait()

@@ -9,6 +9,7 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from typing import Any
@@ -58,9 +59,11 @@ def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
 
     Every run gets its own freshly spawned process (spawn, not fork: torch and fork do not mix), so a run
     that crashes its interpreter — a segfault, the OOM killer — fails alone. Runs planned as finished are
-    yielded as skipped without a process. On Ctrl-C (KeyboardInterrupt in this process) the running
-    processes get SIGINT, are given `STOP_GRACE_S` to write their metrics and are then terminated; the
-    KeyboardInterrupt is re-raised. Whatever they trained past their last checkpoint is retrained next time.
+    yielded as skipped without a process. On Ctrl-C (KeyboardInterrupt in this process), and on SIGTERM (a
+    plain `kill`, a job scheduler ending the job), the running processes get SIGINT, are given `STOP_GRACE_S`
+    to write their metrics and are then terminated; a KeyboardInterrupt is raised. Whatever they trained past
+    their last checkpoint is retrained next time. (Without the SIGTERM handler a killed sweep would leave its
+    workers training on, unseen, holding their runs' locks.)
     """
     if jobs < 1:
         raise ConfigError(f"--jobs must be >= 1; got {jobs}")
@@ -70,6 +73,7 @@ def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
     pending.reverse()
     ctx = multiprocessing.get_context("spawn")
     running: dict[Any, tuple[Any, SweepRun, float]] = {}
+    previous = _interrupt_on_sigterm()
     try:
         while pending or running:
             while pending and len(running) < jobs:
@@ -86,6 +90,21 @@ def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
     except KeyboardInterrupt:
         _stop([proc for proc, _, _ in running.values()])
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _interrupt_on_sigterm() -> Any:
+    """Make SIGTERM raise KeyboardInterrupt (the previous handler is returned); None off the main thread,
+    where Python cannot install signal handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
 
 
 def _collect(receiver: Any, proc: Any, run: SweepRun, started: float) -> RunResult:
