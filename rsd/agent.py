@@ -39,14 +39,17 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     draws from torch's RNG: a run's initial weights depend on it.
     """
     from rsd.methods import make_method
+    from rsd.methods.discrete_generator import DiscreteSkillGenerator
     from rsd.methods.generator import SkillGenerator
     from rsd.sac import SAC
 
     device = torch.device(device)
     method = make_method(cfg.method, cfg, obs_dim, action_dim, cfg.skill_dim, device)
     sac = SAC(cfg, obs_dim, cfg.skill_dim, action_dim, device)
-    generator = (SkillGenerator(cfg, cfg.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), device)
-                 if cfg.method == "rsd" else None)
+    generator: Any = None
+    if cfg.method == "rsd":
+        kind = DiscreteSkillGenerator if cfg.skill_type == "discrete" else SkillGenerator
+        generator = kind(cfg, cfg.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), device)
     return method, sac, generator
 
 
@@ -168,11 +171,15 @@ class Agent:
         method's prior for the baselines. The same seed gives the same skills."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"n must be a positive int; got {n!r}")
+        rng = np.random.default_rng(seed)
+        if self.generator is not None and hasattr(self.generator, "probabilities"):  # discrete RSD: its softmax
+            index = rng.choice(self.skill_dim, size=int(n), p=self.generator.probabilities())
+            return np.eye(self.skill_dim, dtype=np.float32)[index]
         if self.generator is not None:
             _, means, stds, weights = population_of(self.generator, self.skill_dim)
             if len(weights):
                 return sample_population(means, stds, weights, int(n), seed)
-        return self.method.prior_skills(int(n), np.random.default_rng(seed))
+        return self.method.prior_skills(int(n), rng)
 
     @torch.no_grad()
     def goal_skill(self, obs: Any, goal_xy: Any, variant: str | None = None) -> np.ndarray:

@@ -41,9 +41,10 @@ CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")
 STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
 EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
 BASELINE_SETTINGS: tuple[str, ...] = ("shared", "own")
+SKILL_TYPES: tuple[str, ...] = ("continuous", "discrete")
 #: The environments `rsd.envs` registers (tests/test_config.py checks that the two agree). Listed here so that
 #: validating a config and building the CLI's help do not import gymnasium and mujoco.
-ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant")
+ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant", "kitchen")
 
 
 #: Seeds seed numpy, torch and the core's generators; all take 32 bits.
@@ -134,7 +135,12 @@ class TrainConfig:
     min_buffer_size: int = _f(10_000, "transitions stored before updates and the generator start (docs/reference.md §3)", "updates")
     hidden_dim: int = _f(1024, "width of every hidden layer of π, Q, φ (docs/reference.md §2)", "updates")
     hidden_layers: int = _f(2, "hidden layers of every MLP (docs/reference.md §2)", "updates")
-    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 otherwise; docs/reference.md §10, §15.2)", "updates")
+    skill_type: str = _f(
+        "continuous", "continuous (z in R^d) | discrete (one-hot z of dimension skill_dim; METRA's --discrete 1: "
+        "METRA/LSD/RSD use zero-centred one-hot in the inner product, DIAYN a categorical discriminator, RSD a "
+        "softmax generator; DADS is continuous only; docs/reference.md §9.4)", "updates"
+    )
+    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 for the ant envs, 24 for kitchen; docs/reference.md §10, §15.2)", "updates")
     lr_policy: float = _f(1e-4, "Adam lr of the policy π (docs/reference.md §2)", "updates")
     lr_q: float = _f(1e-4, "Adam lr of the twin Q (docs/reference.md §2)", "updates")
     lr_alpha: float = _f(1e-4, "Adam lr of log α (docs/reference.md §2, §6.2)", "updates")
@@ -218,6 +224,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "explore_type": EXPLORE_TYPES,
     "eval_success_rule": SUCCESS_RULES,
     "baseline_settings": BASELINE_SETTINGS,
+    "skill_type": SKILL_TYPES,
 }
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
@@ -237,6 +244,11 @@ PRESET_VALUES: dict[str, dict[str, Any]] = {
         "total_env_steps": CPU_TOTAL_ENV_STEPS,
         "checkpoint_every": 20,
         "eval_every": 50,
+        # The paper's generator weights (as in `paper`) rather than the authors' antmaze script's: on pointmaze at
+        # 120 epochs they lifted RSD from 42 / 18 / 35 to 53 / 31 / … cells on seeds 0 / 1 / 2 (docs/results.md).
+        "gen_kl_weight": 5.0,
+        "gen_conf_weight": 1.0,
+        "population_size": 15,
     },
 }
 
@@ -268,7 +280,7 @@ METRA_CODE_LR_PHI = 1e-4
 def auto_value(name: str, method: str, env: str, baseline_settings: str = "shared") -> Any:
     """The value an "auto" field takes for ``method`` on ``env`` — the one place these rules live.
 
-    skill_dim: 2 on pointmaze, 4 on the ant envs (docs/reference.md §14, §15.2). grad_clip_norm: 3 for RSD,
+    skill_dim: 2 on pointmaze, 4 on the ant envs, 24 on kitchen (docs/reference.md §14, §15.2). grad_clip_norm: 3 for RSD,
     off (0) for the baselines (docs/reference.md §2). dual_lambda_init: 30 for METRA (METRA's main), 20
     otherwise (RSD's main; LSD, DIAYN and DADS have no dual variable). lr_phi: 1e-3, or 1e-4 for a baseline
     with ``baseline_settings`` = own (docs/reference.md §9.3).
@@ -278,6 +290,8 @@ def auto_value(name: str, method: str, env: str, baseline_settings: str = "share
             return 2
         if env.startswith("ant"):
             return 4
+        if env == "kitchen":
+            return 24  # METRA's kitchen recipe and the paper's appendix (discrete skills)
         raise ConfigError(f"skill_dim = 0 (auto) is only defined for pointmaze-* and ant* envs, not {env!r}")
     if name == "grad_clip_norm":
         return 3.0 if method == "rsd" else 0.0
@@ -465,6 +479,12 @@ def _validate_ranges(cfg: TrainConfig) -> None:
         raise ConfigError(
             f"min_buffer_size ({cfg.min_buffer_size}) must not exceed buffer_size ({cfg.buffer_size}): training would never start"
         )
+    if cfg.skill_type == "discrete":
+        if cfg.method == "dads":
+            raise ConfigError("skill_type=discrete is not defined for dads (METRA's code runs DADS with continuous "
+                              "skills only); use continuous skills or another method")
+        if cfg.skill_dim < 2:
+            raise ConfigError(f"skill_type=discrete needs skill_dim >= 2 (one-hot skills); got {cfg.skill_dim}")
     if cfg.method == "rsd" and cfg.trajectories_per_epoch < 2:
         # The generator standardises the regret over the epoch's skills, which needs at least two.
         raise ConfigError(f"trajectories_per_epoch must be >= 2 for rsd; got {cfg.trajectories_per_epoch}")
@@ -609,7 +629,9 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 #: Fields added after runs were already being written, with the value that reproduces what such a run did:
 #: :func:`from_dict` reads a config without the field with it, and the field enters :func:`config_hash` only
 #: when it differs from it, so a run folder written before the field existed keeps its hash and behaviour.
-LEGACY_VALUES: dict[str, Any] = {"bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared"}
+LEGACY_VALUES: dict[str, Any] = {
+    "bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared", "skill_type": "continuous",
+}
 
 
 #: Switches that only act under precision bf16, and the value an fp32 run hashes them as, so an fp32 run's hash

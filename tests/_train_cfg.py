@@ -43,6 +43,7 @@ DEFAULTS: dict[str, Any] = dict(
     dads_alt_skills=100,
     lsd_spectral_norm=True,
     baseline_settings="shared",
+    skill_type="continuous",
 )
 
 OBS_DIM = 5

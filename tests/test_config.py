@@ -22,7 +22,7 @@ DESIGN_FIELDS = {
     "eval_success_rule": (str, "early-stop"), "eval_pictures": (bool, False),
     "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
-    "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0),
+    "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0), "skill_type": (str, "continuous"),
     "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 0.0),
     "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
     "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, -1.0), "dual_lambda_init": (float, 0.0),
@@ -72,6 +72,9 @@ def test_presets_differ_where_documented():
         "total_env_steps": (96_000_000, 1_152_000),
         "checkpoint_every": (100, 20),
         "eval_every": (500, 50),
+        "gen_kl_weight": (10.0, 5.0),
+        "gen_conf_weight": (3.0, 1.0),
+        "population_size": (20, 15),
     }
     assert C.resolve(authors).lr_phi == 1e-3 and authors.buffer_size == 3_000_000  # docs/reference.md §14 / §15.1
 
@@ -136,6 +139,9 @@ def test_every_preset_method_env_validates():
         ({"lr_phi": -1e-3}, "lr_phi must be > 0"),
         ({"repr_step_scale": 0.0}, "repr_step_scale must be > 0"),
         ({"baseline_settings": "theirs"}, "baseline_settings must be one of shared, own"),
+        ({"skill_type": "onehot"}, "skill_type must be one of continuous, discrete"),
+        ({"skill_type": "discrete", "method": "dads"}, "not defined for dads"),
+        ({"skill_type": "discrete", "skill_dim": 1}, "needs skill_dim >= 2"),
         ({"seed": -1}, "seed must be >= 0"),
         ({"eval_every": -1}, "eval_every must be >= 0"),
         ({"gamma": 1.0}, r"gamma must be in \[0, 1\)"),

@@ -9,8 +9,9 @@ from gymnasium.utils.env_checker import check_env
 
 from rsd.envs import ENV_NAMES, D4RLFrameEnv, gym_id, make_env
 
-SHAPES = {"pointmaze-large": (4, 2), "antmaze-medium": (29, 8), "antmaze-large": (29, 8), "ant": (29, 8)}
-DT = {"pointmaze-large": 0.01, "antmaze-medium": 0.1, "antmaze-large": 0.1, "ant": 0.05}
+SHAPES = {"pointmaze-large": (4, 2), "antmaze-medium": (29, 8), "antmaze-large": (29, 8), "ant": (29, 8),
+          "kitchen": (39, 9)}
+DT = {"pointmaze-large": 0.01, "antmaze-medium": 0.1, "antmaze-large": 0.1, "ant": 0.05, "kitchen": 0.08}
 
 
 def rollout(env, actions):
@@ -88,7 +89,10 @@ def test_same_seed_same_trajectory(name):
     b = rollout(make_env(name, seed=11), actions)
     c = rollout(make_env(name, seed=12), actions)
     np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(a[0], c[0])
+    if name == "kitchen":  # D4RL's kitchen starts from one fixed state: no reset noise to seed
+        np.testing.assert_array_equal(a, c)
+    else:
+        assert not np.array_equal(a[0], c[0])
 
 
 def test_reset_seed_overrides_and_resets_continue_the_stream():

@@ -40,7 +40,10 @@ def reference(name, seeds, policy, skills):
     return np.stack(obs_all), np.stack(xy_all)
 
 
-@pytest.mark.parametrize("name", ENV_NAMES)
+BATCHABLE = [n for n in ENV_NAMES if n != "kitchen"]
+
+
+@pytest.mark.parametrize("name", BATCHABLE)
 def test_fast_paths_match_gymnasium_stepping(name):
     collectors = {
         "batch×1": Collector.make(name, NUM_ENVS, seed=3, max_episode_steps=STEPS, backend="batch", threads=1),
@@ -69,3 +72,13 @@ def test_envs_hold_the_final_state_after_a_fast_collect(backend):
     for b, env in enumerate(collector.envs):
         raw = env.unwrapped
         np.testing.assert_array_equal(raw.observe(raw.data.qpos, raw.data.qvel), paths.final_obs[b])
+
+
+@pytest.mark.parametrize("backend", ["batch", "loop"])
+def test_the_kitchen_refuses_a_fast_path_and_auto_steps_it_through_gymnasium(backend):
+    from rsd.training.collect import Collector
+
+    envs = [make_env("kitchen", seed=s, max_episode_steps=5) for s in range(2)]
+    with pytest.raises(ValueError, match="stepped through Gymnasium only"):
+        Collector(envs, backend=backend)
+    assert Collector(envs).backend == "gym"

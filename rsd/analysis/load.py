@@ -204,8 +204,12 @@ def _checksum_problem(file: Path) -> str | None:
     return None
 
 
+#: The kitchen's tasks-completed columns of metrics.parquet (rsd.evaluation.kitchen), read with the CoverCoords ones.
+KITCHEN_COLUMNS = ("eval_kitchen_tasks", "eval_kitchen_tasks_all")
+
+
 def _cover_columns() -> list[str]:
-    return [*(cover_column(p) for p in COVER_PROTOCOLS), LEGACY_COVER_COLUMN]
+    return [*(cover_column(p) for p in COVER_PROTOCOLS), LEGACY_COVER_COLUMN, *KITCHEN_COLUMNS]
 
 
 def _scan_metrics(file: Path, extra: Sequence[str] | None) -> pl.LazyFrame:

@@ -10,6 +10,7 @@ import polars as pl
 
 from rsd.analysis.load import (
     ALIGN_RULES,
+    KITCHEN_COLUMNS,
     LEGACY_COVER_COLUMN,
     RUN_KEY,
     STATUS_COLUMNS,
@@ -241,6 +242,38 @@ def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] 
     table = pl.DataFrame(rows, schema=schema)
     return table.with_columns(pl.col("ci_low").fill_nan(None), pl.col("ci_high").fill_nan(None)).sort(
         "steps", "env", "a", "b", nulls_last=True)
+
+
+def kitchen_tasks_table(runs: Runs, steps: Iterable[int | float] | None = None,
+                        by: Sequence[str] = ("env", "method")) -> pl.DataFrame:
+    """The paper's kitchen table: tasks completed (METRA's six; and of all seven) per group, at each N env steps
+    (the last evaluation at or before N, runs trained to >= N) or, with ``steps`` None, at each run's last
+    evaluation: steps, by…, tasks_mean, tasks_std, tasks_ci_low, tasks_ci_high, tasks_all_mean, tasks_all_std,
+    n_seeds. Empty when no run has a kitchen evaluation."""
+    keys = _check_by(runs, by)
+    columns = [c for c in KITCHEN_COLUMNS if c in runs.metrics.columns]
+    schema = {"steps": pl.Int64, **{k: runs.runs.schema[k] for k in keys}, "tasks_mean": pl.Float64,
+              "tasks_std": pl.Float64, "tasks_ci_low": pl.Float64, "tasks_ci_high": pl.Float64,
+              "tasks_all_mean": pl.Float64, "tasks_all_std": pl.Float64, "n_seeds": pl.Int64}
+    if len(columns) < len(KITCHEN_COLUMNS):
+        return pl.DataFrame(schema=schema)
+    points = runs.metrics.select(RUN_KEY, "env_steps", pl.col("eval_kitchen_tasks").cast(pl.Float64).alias("cover"),
+                                 pl.col("eval_kitchen_tasks_all").cast(pl.Float64).alias("all"))
+    points = points.filter(pl.col("cover").is_not_null()).sort(RUN_KEY, "env_steps")
+    if steps is None:
+        values = points.group_by(RUN_KEY).agg(pl.col("cover").last(), pl.col("all").last()).with_columns(
+            pl.lit(None, dtype=pl.Int64).alias("steps"))
+    else:
+        grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+        grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
+        at = _values_at(points.select(RUN_KEY, "env_steps", "cover"), grid, runs)
+        values = at.join(points.select(RUN_KEY, pl.col("env_steps").alias("eval_steps"), "all"),
+                         on=[RUN_KEY, "eval_steps"], how="left")
+    values = _with_keys(values, runs, keys)
+    stats = _summary(values, ["steps", *keys], {"tasks": "cover", "tasks_all": "all"})
+    intervals = _mean_intervals(values, ["steps", *keys]).rename({"ci_low": "tasks_ci_low", "ci_high": "tasks_ci_high"})
+    stats = stats.join(intervals, on=["steps", *keys], how="left", nulls_equal=True)
+    return stats.select(list(schema)).cast(schema)  # type: ignore[arg-type]
 
 
 def _as_steps(value: int | float) -> int:

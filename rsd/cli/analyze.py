@@ -25,10 +25,10 @@ if TYPE_CHECKING:
 
 EXIT_USAGE = 2
 FORMATS = ("table", "csv", "markdown")
-#: The tables `--table` can pick. By default: cover and zero-shot (eval-cover mostly repeats the cover table:
+#: The tables `--table` can pick. By default: cover, kitchen (for kitchen runs) and zero-shot (eval-cover mostly repeats the cover table:
 #: the periodic evaluation writes both; it differs after `rsd eval` re-evaluations or for the metra protocol).
-TABLES = ("cover", "paired", "zero-shot", "eval-cover", "curves", "runs")
-DEFAULT_TABLES = ("cover", "zero-shot")
+TABLES = ("cover", "paired", "kitchen", "zero-shot", "eval-cover", "curves", "runs")
+DEFAULT_TABLES = ("cover", "kitchen", "zero-shot")
 #: Same values as rsd.analysis.ALIGN_RULES (kept here so that building the parser does not import polars).
 ALIGN_RULES = ("exact", "carry")
 DEFAULT_BY = ("env", "method")
@@ -47,6 +47,8 @@ tables (--table):
               with the 95 % bootstrap interval of the mean
   paired      with --at-steps: every two groups compared seed by seed (same env): mean difference a - b,
               its 95 % bootstrap interval, the exact paired sign-flip test's p, seeds won / lost
+  kitchen     the appendix's kitchen table: tasks completed (of METRA's six; of all seven) at each
+              --at-steps N, or at each run's last evaluation; shown when runs have kitchen evaluations
   zero-shot   Table 1: FD (mean final distance) and AR (mean success) per protocol and success rule,
               from the latest evaluation in each run's eval.parquet
   eval-cover  CoverCoords from eval.parquet: distinct (cell_x, cell_y) per evaluation, latest per run
@@ -239,6 +241,25 @@ def _paired_table(runs: Runs, args: argparse.Namespace) -> Table:
     return Table("paired", title, data, headers, rows, right)
 
 
+def _kitchen_table(runs: Runs, args: argparse.Namespace) -> Table:
+    from rsd import analysis
+
+    data = analysis.kitchen_tasks_table(runs, args.at_steps or None, args.by)
+    cells = {
+        "tasks (of 6)": lambda r: fmt_pm(r["tasks_mean"], r["tasks_std"], 2),
+        "95 % CI": lambda r: fmt_interval(r["tasks_ci_low"], r["tasks_ci_high"], 2),
+        "tasks (of 7)": lambda r: fmt_pm(r["tasks_all_mean"], r["tasks_all_std"], 2),
+        "n": lambda r: str(r["n_seeds"]),
+    }
+    keys = ["steps", *args.by] if args.at_steps else list(args.by)
+    headers, rows, right = _shown(data, keys, cells)
+    if args.at_steps:
+        rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
+        right.add(0)
+    title = "Kitchen: tasks completed by the skills (any trajectory), mean ± std over seeds"
+    return Table("kitchen", title, data, headers, rows, right)
+
+
 def _zero_shot_table(runs: Runs, args: argparse.Namespace) -> Table:
     from rsd import analysis
 
@@ -303,6 +324,7 @@ def _runs_table(runs: Runs, args: argparse.Namespace) -> Table:
 _BUILDERS: dict[str, Callable[[Runs, argparse.Namespace], Table]] = {
     "cover": _cover_table,
     "paired": _paired_table,
+    "kitchen": _kitchen_table,
     "zero-shot": _zero_shot_table,
     "eval-cover": _eval_cover_table,
     "curves": _curves_table,
@@ -329,6 +351,10 @@ def build_tables(runs: Runs, args: argparse.Namespace, note: Callable[[str], Non
         table = _BUILDERS[name](runs, args)
         if table.data.height == 0 and name == "paired":
             note("no two groups share a seed at the given steps; paired table skipped")
+            continue
+        if table.data.height == 0 and name == "kitchen":
+            if args.tables:  # asked for by name: say why it is missing (by default it shows only for kitchen runs)
+                note("no run has a kitchen evaluation (eval_kitchen_tasks in metrics.parquet); kitchen table skipped")
             continue
         if table.data.height == 0:
             task = "zero-shot (task 'goal')" if name == "zero-shot" else "CoverCoords (task 'cover')"

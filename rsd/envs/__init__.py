@@ -38,6 +38,7 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
     "antmaze-medium": ("rsd/AntMazeMedium-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "medium"}),
     "antmaze-large": ("rsd/AntMazeLarge-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "large"}),
     "ant": ("rsd/Ant-v0", "rsd.envs.ant:AntEnv", {}),
+    "kitchen": ("rsd/Kitchen-v0", "rsd.envs.kitchen:KitchenEnv", {}),
 }
 
 ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
@@ -49,6 +50,7 @@ ENV_DIMS: dict[str, tuple[int, int]] = {
     "antmaze-medium": (29, 8),
     "antmaze-large": (29, 8),
     "ant": (29, 8),
+    "kitchen": (39, 9),
 }
 
 

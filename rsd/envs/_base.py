@@ -68,6 +68,9 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     #: True: the camera looks down on the whole floor (the mazes); False: it follows the body (open floor).
     fixed_camera = True
+    #: False where one step is not a pure function of (qpos, qvel, action) (the kitchen's control target comes
+    #: from the last joint reading): such envs are collected through their Gymnasium ``step`` only.
+    batch_kernel = True
 
     def __init__(self, inner: MujocoEnv, obs_dim: int, action_dim: int, xy_offset: FloatArray,
                  seed: int | None, render_mode: str | None = None, width: int = 480, height: int = 480) -> None:

@@ -99,9 +99,11 @@ class CoverResult:
 
 
 def protocol_skills(protocol: CoverProtocol, skill_dim: int, rng: np.random.Generator,
-                    prior: Prior | None) -> NDArray[np.float32]:
+                    prior: Prior | None, discrete: bool = False) -> NDArray[np.float32]:
+    """The protocol's skills; with one-hot (``discrete``) skills both protocols draw from the method's prior
+    (uniform one-hot), as a box of uniform vectors is not a skill then."""
     n = protocol.num_trajectories
-    if protocol.skills == "uniform":
+    if protocol.skills == "uniform" and not discrete:
         return rng.uniform(-1.0, 1.0, size=(n, skill_dim)).astype(np.float32)
     if prior is None:
         raise ValueError(f"the {protocol.name!r} protocol draws skills from the method's prior; pass prior=")
@@ -112,7 +114,8 @@ def protocol_skills(protocol: CoverProtocol, skill_dim: int, rng: np.random.Gene
 
 
 def cover_coords(collector: Collector, policy: Policy, skill_dim: int, *, protocol: str = "authors",
-                 prior: Prior | None = None, seed: int = 0, num_trajectories: int | None = None) -> CoverResult:
+                 prior: Prior | None = None, seed: int = 0, num_trajectories: int | None = None,
+                 discrete: bool = False) -> CoverResult:
     """CoverCoords of ``policy`` under ``protocol`` (see the module docstring).
 
     The skills come from their own generator seeded by ``seed``, so evaluating never disturbs the training
@@ -124,7 +127,7 @@ def cover_coords(collector: Collector, policy: Policy, skill_dim: int, *, protoc
             raise ValueError(f"num_trajectories must be >= 1, got {num_trajectories}")
         spec = CoverProtocol(spec.name, int(num_trajectories), spec.deterministic, spec.skills)
     rng = np.random.default_rng(seed)
-    skills = protocol_skills(spec, skill_dim, rng, prior)
+    skills = protocol_skills(spec, skill_dim, rng, prior, discrete)
     rollouts = rollout(collector, policy, skills, deterministic=spec.deterministic)
     grid = CoverageGrid(1.0)
     grid.add(np.ascontiguousarray(rollouts.xy[:, 1:].reshape(-1, 2)))

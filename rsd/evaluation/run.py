@@ -20,7 +20,9 @@ import torch
 
 from rsd.agent import load, population_of, sample_population
 from rsd.config import TrainConfig
+from rsd.envs.kitchen import TASKS as KITCHEN_TASKS
 from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
+from rsd.evaluation.kitchen import KitchenResult, evaluation_skills, kitchen_tasks
 from rsd.evaluation.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
 from rsd.storage.results import (
     EVAL_FILE,
@@ -62,6 +64,8 @@ class EvalOutcome:
     env_steps: int
     covers: list[CoverResult] = field(default_factory=list)
     goals: list[GoalResult] = field(default_factory=list)
+    #: the kitchen: the tasks its skills complete
+    kitchen: KitchenResult | None = None
     #: RSD: (member ids, means [M, d], stds [M, d], weights [M]) of P_z at this epoch
     population: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
     #: RSD: one batch of trajectories with skills drawn from P_z (for the population picture, Fig. 6)
@@ -74,17 +78,22 @@ class EvalOutcome:
         for g in self.goals:
             row[f"eval_fd_{g.variant}"] = g.fd
             row[f"eval_ar_{g.variant}"] = g.ar
+        if self.kitchen is not None:
+            row.update(self.kitchen.metrics())
         return row
 
     def summary(self) -> str:
         parts = [f"CoverCoords {c.cover_coords} ({c.protocol})" for c in self.covers]
         parts += [f"{g.variant}: FD {g.fd:.3f} AR {g.ar:.3f}" for g in self.goals]
+        if self.kitchen is not None:
+            parts.append(f"kitchen tasks {self.kitchen.tasks}/6 ({self.kitchen.tasks_all}/7)")
         return f"epoch {self.epoch} ({self.env_steps:,} env steps): " + ", ".join(parts)
 
 
 def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalRequest, *, epoch: int, env_steps: int,
                    generator: Any = None) -> EvalOutcome:
-    """CoverCoords under each requested protocol and, on the mazes, zero-shot goals for each variant."""
+    """CoverCoords under each requested protocol and, on the mazes, zero-shot goals for each variant; on the
+    kitchen, the tasks completed instead."""
     t = time.perf_counter()
     device = torch.device(cfg.device)
     outcome = EvalOutcome(epoch=epoch, env_steps=env_steps)
@@ -93,10 +102,15 @@ def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalReque
         device=device,
     ) as collector:
         torch.manual_seed(request.seed)
-        for protocol in request.protocols:
+        discrete = cfg.skill_type == "discrete"
+        # The kitchen has no floor to cover: its score is the tasks completed, and CoverCoords is not computed.
+        for protocol in request.protocols if cfg.env != "kitchen" else ():
             outcome.covers.append(cover_coords(collector, agent.act, method.skill_dim, protocol=protocol,
                                                prior=method.prior_skills, seed=request.seed,
-                                               num_trajectories=request.num_trajectories))
+                                               num_trajectories=request.num_trajectories, discrete=discrete))
+        if cfg.env == "kitchen":
+            skills = evaluation_skills(method.skill_dim, discrete, method.prior_skills, request.seed)
+            outcome.kitchen = kitchen_tasks(collector, agent.act, skills)
         if request.zero_shot and cfg.env in THRESHOLDS:
             for variant in variants_for(cfg.method):
                 outcome.goals.append(reach_goals(collector, agent, method, cfg.env, variant,
@@ -132,6 +146,13 @@ def eval_rows(cfg: TrainConfig, run: str, outcome: EvalOutcome) -> pl.DataFrame:
                          "skill": c.rollouts.skills[i].astype(float).tolist(),
                          "cell_x": cells[:, 0].tolist(), "cell_y": cells[:, 1].tolist(),
                          "final_x": float(c.rollouts.xy[i, -1, 0]), "final_y": float(c.rollouts.xy[i, -1, 1])})
+    if outcome.kitchen is not None:
+        k = outcome.kitchen
+        for i in range(k.rollouts.num):
+            rows.append({**_common(cfg, run, outcome, "kitchen", "skills", i, stamp),
+                         "skill": k.rollouts.skills[i].astype(float).tolist(),
+                         "kitchen_tasks": [t for t, d in zip(KITCHEN_TASKS, k.done[i], strict=True) if d],
+                         "final_x": float(k.rollouts.xy[i, -1, 0]), "final_y": float(k.rollouts.xy[i, -1, 1])})
     for g in outcome.goals:
         for i in range(len(g.goals)):
             arrival = int(g.arrival_step[i])

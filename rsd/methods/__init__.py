@@ -11,7 +11,7 @@ from rsd.methods.dads import DADS
 from rsd.methods.diayn import DIAYN
 from rsd.methods.lsd import LSD
 from rsd.methods.metra import METRA
-from rsd.methods.rsd import RSD
+from rsd.methods.rsd import RSD, RSDDiscrete
 
 METHODS = ("rsd", "metra", "lsd", "diayn", "dads")
 _CLASSES: dict[str, type[Method]] = {"rsd": RSD, "metra": METRA, "lsd": LSD, "diayn": DIAYN, "dads": DADS}
@@ -25,6 +25,8 @@ def make_method(
         cls = _CLASSES[name]
     except KeyError:
         raise ValueError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}") from None
+    if name == "rsd" and getattr(cfg, "skill_type", "continuous") == "discrete":
+        cls = RSDDiscrete
     return cls(cfg, obs_dim, action_dim, skill_dim, device)
 
 
@@ -35,6 +37,7 @@ __all__ = [
     "METHODS",
     "METRA",
     "RSD",
+    "RSDDiscrete",
     "Method",
     "make_method",
 ]

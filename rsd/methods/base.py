@@ -33,6 +33,17 @@ def unit_vector_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray
     return (g / np.linalg.norm(g, axis=-1, keepdims=True)).astype(np.float32)
 
 
+def one_hot_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    """One-hot skills with a uniformly drawn index (every method's discrete prior), float32 [n, d]."""
+    return np.eye(dim, dtype=np.float32)[rng.integers(0, dim, size=n)]
+
+
+def zero_centred(skills: Tensor) -> Tensor:
+    """METRA's discrete skill vector ``(onehot − 1/d)·d/(d − 1)``: zero mean, 1 at the skill's index."""
+    d = skills.shape[-1]
+    return (skills - skills.mean(dim=-1, keepdim=True)) * (d / (d - 1))
+
+
 def gaussian_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
     """``z ~ N(0, I_d)`` (DIAYN/DADS prior), float32 [n, d]."""
     return rng.standard_normal((n, dim)).astype(np.float32)
@@ -50,6 +61,8 @@ class Method(abc.ABC):
         self.skill_dim = skill_dim
         self.device = torch.device(device)
         self.grad_clip = float(resolved(cfg, "grad_clip_norm"))
+        #: one-hot skills (cfg.skill_type "discrete"); configs from before the field are continuous
+        self.discrete = getattr(cfg, "skill_type", "continuous") == "discrete"
         self.modules: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
 

@@ -6,12 +6,13 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from rsd.batch import Batch
 from rsd.config import resolved
 from rsd.dists import diagonal_normal_log_prob
-from rsd.methods.base import Method, gaussian_skills
+from rsd.methods.base import Method, gaussian_skills, one_hot_skills
 from rsd.nets import Encoder
 from rsd.optim import adam, finalize_metrics, gradient_step
 
@@ -31,11 +32,16 @@ class DIAYN(Method):
         self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.discrete:
+            return one_hot_skills(n, self.skill_dim, rng)
         return gaussian_skills(n, self.skill_dim, rng)
 
     def _log_q(self, batch: Batch) -> Tensor:
         with self.autocast():
             mean, log_std = self.encoder(batch.next_obs)
+        if self.discrete:
+            # METRA's discrete DIAYN: the mean is the logits of a categorical q(z | s'), log q = −cross-entropy.
+            return -F.cross_entropy(mean.float(), batch.skills.argmax(dim=-1), reduction="none")
         return diagonal_normal_log_prob(batch.skills, mean, log_std)
 
     def update_representation(self, batch: Batch) -> dict[str, float]:

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.methods.base import Method, unit_vector_skills
+from rsd.methods.base import Method, one_hot_skills, unit_vector_skills, zero_centred
 from rsd.nets import Encoder
 from rsd.optim import Scalar, adam, finalize_metrics, gradient_step
 
@@ -50,7 +50,13 @@ class METRA(Method):
             self.optimizers["dual"] = adam(self.dual.parameters(), cfg.lr_dual)
 
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.discrete:
+            return one_hot_skills(n, self.skill_dim, rng)
         return unit_vector_skills(n, self.skill_dim, rng)
+
+    def _directions(self, skills: Tensor) -> Tensor:
+        """z of the inner product: the skill itself, or METRA's zero-centred one-hot for discrete skills."""
+        return zero_centred(skills) if self.discrete else skills
 
     def _phi_pair(self, batch: Batch) -> tuple[Tensor, Tensor]:
         with self.autocast():
@@ -58,7 +64,7 @@ class METRA(Method):
 
     def update_representation(self, batch: Batch) -> dict[str, float]:
         phi_s, phi_next = self._phi_pair(batch)
-        reward = inner_product_reward(phi_s, phi_next, batch.skills)
+        reward = inner_product_reward(phi_s, phi_next, self._directions(batch.skills))
         extras = {"phi_reward": reward.detach().mean()}
         if not self.dual_constraint:
             loss_phi = -reward.mean()
@@ -79,7 +85,7 @@ class METRA(Method):
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:
         phi_s, phi_next = self._phi_pair(batch)
-        return inner_product_reward(phi_s, phi_next, batch.skills)
+        return inner_product_reward(phi_s, phi_next, self._directions(batch.skills))
 
     @torch.no_grad()
     def represent(self, obs: Tensor) -> Tensor:

@@ -11,6 +11,7 @@ from torch import Tensor
 from rsd.batch import Batch
 from rsd.config import resolved
 from rsd.methods.base import Method, unit_vector_skills
+from rsd.methods.metra import METRA
 from rsd.nets import Encoder
 from rsd.optim import Scalar, adam, finalize_metrics, gradient_step
 
@@ -122,3 +123,12 @@ class RSD(Method):
     @torch.no_grad()
     def represent(self, obs: Tensor) -> Tensor:
         return self._psi(obs)
+
+
+class RSDDiscrete(METRA):
+    """RSD with one-hot skills (the paper's kitchen experiment). As in the authors' ``iod/RSD.py`` with
+    ``--discrete 1``, φ, its dual constraint and the reward are METRA's discrete formulas (zero-centred one-hot
+    in the inner product, docs/reference.md §9.4); what makes it RSD is the skill generator
+    (:class:`rsd.methods.discrete_generator.DiscreteSkillGenerator`), built beside it by ``rsd.agent``."""
+
+    name = "rsd"

@@ -88,7 +88,7 @@ def eval_schema() -> dict[str, Any]:
         "skill": pl.List(pl.Float64), "cell_x": pl.List(pl.Int64), "cell_y": pl.List(pl.Int64),
         "goal_x": pl.Float64, "goal_y": pl.Float64, "final_distance": pl.Float64, "success": pl.Boolean,
         "arrival_step": pl.Int64, "threshold": pl.Float64, "success_rule": pl.String,
-        "final_x": pl.Float64, "final_y": pl.Float64,
+        "final_x": pl.Float64, "final_y": pl.Float64, "kitchen_tasks": pl.List(pl.String),
     }
 
 

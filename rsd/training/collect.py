@@ -306,6 +306,10 @@ class Collector:
         return max_episode_steps
 
     def _make_stepper(self) -> _Stepper:
+        if not self.kernel.batch_kernel:
+            if self.backend not in ("auto", "gym"):
+                raise ValueError(f"env {self.env_name!r} is stepped through Gymnasium only; use backend 'gym' or 'auto'")
+            self.backend = "gym"
         if self.backend == "auto":
             self.backend = "batch" if _has_mujoco_batch() else "loop"
         if self.backend == "gym":

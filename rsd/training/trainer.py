@@ -131,9 +131,18 @@ class Trainer:
             value = value - self.last_agent.value(s0, z, self.cfg.gen_value_samples)
         return value
 
+    def regret_and_value(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Reg(z), V_current(z)) at the fixed start state: what the discrete generator weighs."""
+        s0 = self.regret_s0.expand(z.shape[0], -1)
+        value = self.agent.value(s0, z, self.cfg.gen_value_samples)
+        if self.last_agent is None:
+            return value, value
+        return value - self.last_agent.value(s0, z, self.cfg.gen_value_samples), value
+
     def choose_skills(self) -> tuple[np.ndarray, dict[str, float]]:
         if self.generator is not None:
-            skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, self.regret)
+            regret = self.regret_and_value if getattr(self.generator, "regret_returns_value", False) else self.regret
+            skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, regret)
             if stage_ended:
                 self.last_agent = self.agent.snapshot()
             # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
@@ -202,7 +211,8 @@ class Trainer:
             from rsd.viz.pictures import draw_evaluation
 
             draw_evaluation(self.run_dir.path, cfg, self.method, outcome)
-        self.last_cover = outcome.covers[0].cover_coords
+        if outcome.covers:  # the kitchen has none (its score is the tasks completed)
+            self.last_cover = outcome.covers[0].cover_coords
         self.last_eval_summary = outcome.summary()
         return {**outcome.metrics(), "time_eval": outcome.seconds}
 

@@ -1,0 +1,144 @@
+"""``kitchen``: the Franka kitchen of D4RL (Relay Policy Learning), on the model Gymnasium-Robotics ships.
+
+Model and control are Gymnasium-Robotics' ``FrankaKitchen-v1`` (its ``kitchen_env_model.xml``, 9 joint-velocity
+actions in [-1, 1] turned into position targets within the joints' limits, frame_skip 40, dt 0.08 s) from
+D4RL's initial state. Two things differ, both on purpose:
+
+* ``gymnasium.make("FrankaKitchen-v1")`` of gymnasium-robotics 1.4.2 fails at ``reset`` with MuJoCo 4
+  (an ``AssertionError`` in ``mujoco_utils.get_joint_qpos``, whose joint-type check no longer matches MuJoCo
+  4's enums). This env reads ``qpos`` / ``qvel`` by address instead, so it runs on MuJoCo 4, which the mazes'
+  batched collection needs.
+* No observation noise by default (``robot_noise_ratio=0``; Gymnasium-Robotics and D4RL add 1 % uniform
+  noise to the robot's joints, and the next control target is computed from that noisy reading).
+
+Observation (39, float32): robot joint positions (9), robot joint velocities (9), the objects' joint positions
+(21: burner knobs, light switch, slide and hinge cabinets, microwave, the kettle's free joint) — all of D4RL's
+``qpos`` and the robot's ``qvel``. ``info["xy"]`` is the first two arm joints, the coordinates METRA's kitchen
+plots its trajectories in; CoverCoords means nothing here, the score is the tasks completed
+(:data:`TASKS`, :func:`task_success`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly
+
+#: D4RL's initial kitchen state (Gymnasium-Robotics' ``KitchenEnv`` sets the same ``init_qpos``).
+INIT_QPOS = np.array([
+    1.48388023e-01, -1.76848573e00, 1.84390296e00, -2.47685760e00, 2.60252026e-01, 7.12533105e-01,
+    1.59515394e00, 4.79267505e-02, 3.71350919e-02, -2.66279850e-04, -5.18043486e-05, 3.12877220e-05,
+    -4.51199853e-05, -3.90842156e-06, -4.22629655e-05, 6.28065475e-05, 4.04984708e-05, 4.62730939e-04,
+    -2.26906415e-04, -4.65501369e-04, -6.44129196e-03, -1.77048263e-03, 1.08009684e-03, -2.69397440e-01,
+    3.50383255e-01, 1.61944683e00, 1.00618764e00, 4.06395120e-03, -6.62095997e-03, -2.68278933e-04,
+])
+ROBOT_JOINTS = 9
+OBS_DIM = 2 * ROBOT_JOINTS + (len(INIT_QPOS) - ROBOT_JOINTS)  # 39
+ACTION_DIM = 9
+
+#: The seven tasks, in the order of the evaluation columns. The first six are METRA's kitchen score
+#: (its ``envs/lexa/mykitchen.py``, ``calc_eval_metrics``: bottom burner, light switch, slide cabinet, hinge
+#: cabinet, microwave, kettle); the top burner is Gymnasium-Robotics' seventh task.
+TASKS: tuple[str, ...] = (
+    "bottom_burner", "light_switch", "slide_cabinet", "hinge_cabinet", "microwave", "kettle", "top_burner",
+)
+METRA_TASKS: tuple[str, ...] = TASKS[:6]
+
+
+def _obs_index(qpos_index: int) -> int:
+    """Where D4RL's ``qpos[i]`` of an object joint sits in the observation (after the robot's qpos and qvel)."""
+    return qpos_index + ROBOT_JOINTS
+
+
+def task_success(obs: NDArray[Any]) -> NDArray[np.bool_]:
+    """Which of :data:`TASKS` each observation row achieves, bool ``[..., 7]``.
+
+    The tests are LEXA's kitchen ``compute_success`` (the kitchen METRA's score wraps), on D4RL's ``qpos``:
+    bottom burner knob ``qpos[9] < -0.38``; top burner knob ``qpos[13] < -0.38``; light switch
+    ``qpos[17] < -0.25``; slide cabinet ``|qpos[19] - 0.37| < 0.1``; hinge cabinet ``|qpos[21] - 0.5| < 0.2``;
+    microwave ``|qpos[22] + 0.5| < 0.2``; kettle ``‖qpos[23:25] - (-0.23, 0.75)‖ < 0.2``.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    if o.shape[-1] != OBS_DIM:
+        raise ValueError(f"kitchen observations have {OBS_DIM} values, got shape {o.shape}")
+
+    def q(i: int) -> NDArray[np.float64]:
+        return o[..., _obs_index(i)]
+
+    kettle_xy = o[..., _obs_index(23):_obs_index(25)]
+    done = [
+        q(9) < -0.38,
+        q(17) < -0.25,
+        np.abs(q(19) - 0.37) < 0.1,
+        np.abs(q(21) - 0.5) < 0.2,
+        np.abs(q(22) + 0.5) < 0.2,
+        np.linalg.norm(kettle_xy - np.array([-0.23, 0.75]), axis=-1) < 0.2,
+        q(13) < -0.38,
+    ]
+    return np.stack(done, axis=-1)
+
+
+class KitchenEnv(D4RLFrameEnv):
+    """The Franka kitchen with state observations; stepped through its own Gymnasium env only (no batch kernel:
+    the next control target depends on the current joint positions)."""
+
+    name = "kitchen"
+    batch_kernel = False
+
+    def __init__(self, seed: int | None = None, render_mode: str | None = None, width: int = 480,
+                 height: int = 480, robot_noise_ratio: float = 0.0) -> None:
+        import_gymnasium_robotics_quietly()
+        from gymnasium_robotics.envs.franka_kitchen.franka_env import FrankaRobot
+
+        class _Robot(FrankaRobot):  # type: ignore[misc]
+            """FrankaRobot reading the robot's joints by address (its own reader asserts on MuJoCo 4)."""
+
+            def _get_obs(self) -> FloatArray:
+                qpos = self.data.qpos[:ROBOT_JOINTS].copy()
+                qvel = self.data.qvel[:ROBOT_JOINTS].copy()
+                noise = self.robot_noise_ratio
+                if noise:
+                    qpos += noise * self.robot_pos_noise_amp[:9] * self.np_random.uniform(-1.0, 1.0, qpos.shape)
+                    qvel += noise * self.robot_vel_noise_amp[:9] * self.np_random.uniform(-1.0, 1.0, qvel.shape)
+                self._last_robot_qpos = qpos
+                return np.concatenate([qpos, qvel])
+
+        self.robot = _Robot(model_path="../assets/kitchen_franka/kitchen_assets/kitchen_env_model.xml",
+                            robot_noise_ratio=float(robot_noise_ratio))
+        if self.robot.model.nq != len(INIT_QPOS):
+            raise RuntimeError(f"the kitchen model has {self.robot.model.nq} qpos values, expected {len(INIT_QPOS)}")
+        super().__init__(self.robot, obs_dim=OBS_DIM, action_dim=ACTION_DIM, xy_offset=np.zeros(2), seed=seed,
+                         render_mode=render_mode, width=width, height=height)
+
+    def controls(self, actions: FloatArray) -> FloatArray:
+        return np.clip(actions, -1.0, 1.0)
+
+    def observe(self, qpos: FloatArray, qvel: FloatArray) -> NDArray[np.float32]:
+        return np.concatenate(
+            [qpos[..., :ROBOT_JOINTS], qvel[..., :ROBOT_JOINTS], qpos[..., ROBOT_JOINTS:]], axis=-1
+        ).astype(np.float32)
+
+    def _initial_state(self, rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+        return INIT_QPOS.copy(), np.zeros(self.model.nv)
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        result = super().reset(seed=seed, options=options)
+        self.robot._np_random = self.np_random  # the robot's observation noise (if any) from this env's stream
+        self.robot._get_obs()  # the control target of the first step starts from the reset pose
+        return result
+
+    def _advance(self, ctrl: FloatArray) -> None:
+        self.robot.step(ctrl)
+
+    def _camera(self) -> mujoco.MjvCamera:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        # Gymnasium-Robotics' default kitchen view.
+        cam.distance, cam.azimuth, cam.elevation = 2.2, 70.0, -35.0
+        cam.lookat[:] = [-0.2, 0.5, 2.0]
+        return cam

@@ -1,0 +1,70 @@
+"""Tasks completed on the kitchen: the score's arithmetic, and a tiny discrete run of each method that writes
+it into metrics.parquet and eval.parquet, resumes, and shows up in `rsd analyze`'s kitchen table."""
+
+import dataclasses
+
+import numpy as np
+import polars as pl
+import pytest
+
+from rsd import analysis, cli
+from rsd.envs.kitchen import TASKS
+from rsd.evaluation.cover import Rollouts
+from rsd.evaluation.kitchen import KitchenResult, evaluation_skills
+from rsd.training.trainer import train
+from tests._tiny_train import tiny_config
+
+
+def result(done):
+    done = np.asarray(done, dtype=bool)
+    n = len(done)
+    rollouts = Rollouts(skills=np.eye(n, dtype=np.float32), obs=np.zeros((n, 2, 39), np.float32),
+                        xy=np.zeros((n, 2, 2)))
+    return KitchenResult(rollouts=rollouts, done=done)
+
+
+def test_a_task_counts_once_whichever_trajectory_completes_it():
+    r = result([[1, 0, 0, 0, 0, 0, 1], [1, 1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0]])
+    assert r.completed.tolist() == [True, True, False, False, False, False, True]
+    assert (r.tasks, r.tasks_all) == (2, 3)  # the top burner is the seventh task, outside METRA's six
+    metrics = r.metrics()
+    assert metrics["eval_kitchen_tasks"] == 2.0 and metrics["eval_kitchen_tasks_all"] == 3.0
+    assert [metrics[f"eval_kitchen_{t}"] for t in TASKS] == [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+
+
+def test_discrete_skills_are_each_rolled_out_once_continuous_from_the_prior():
+    np.testing.assert_array_equal(evaluation_skills(5, True, None, 0), np.eye(5, dtype=np.float32))
+    prior = lambda n, rng: rng.standard_normal((n, 3))  # noqa: E731
+    assert evaluation_skills(3, False, prior, 0).shape == (48, 3)
+
+
+@pytest.mark.parametrize("method", ["rsd", "metra", "diayn"])
+def test_a_tiny_discrete_kitchen_run_records_tasks_and_resumes(tmp_path, method):
+    cfg = dataclasses.replace(tiny_config(tmp_path, method, epochs=4), env="kitchen", skill_type="discrete",
+                              skill_dim=6, eval_every=2, checkpoint_every=2)
+    run = train(cfg)
+    metrics = pl.read_parquet(run / "metrics.parquet")
+    evaluated = metrics.filter(pl.col("eval_kitchen_tasks").is_not_null())
+    assert evaluated["epoch"].to_list() == [1, 3]
+    assert {f"eval_kitchen_{t}" for t in TASKS} <= set(metrics.columns)
+    assert ((evaluated["eval_kitchen_tasks"] <= evaluated["eval_kitchen_tasks_all"])
+            & (evaluated["eval_kitchen_tasks_all"] <= 7)).all()
+    rows = pl.read_parquet(run / "eval.parquet").filter(pl.col("task") == "kitchen")
+    assert rows.height == 2 * 6  # every one-hot skill, at each of the two evaluations
+    assert all(sum(s) == 1.0 for s in rows["skill"].to_list())
+    if method == "rsd":
+        assert metrics["stage_boundary"].sum() >= 1  # the discrete generator's stages ran
+    longer = dataclasses.replace(cfg, total_env_steps=cfg.total_env_steps + 2 * 200)
+    train(longer, resume_dir=run)
+    assert pl.read_parquet(run / "metrics.parquet").height == 6
+
+
+def test_analyze_shows_the_kitchen_table_for_kitchen_runs(tmp_path, capsys):
+    cfg = dataclasses.replace(tiny_config(tmp_path, "metra", epochs=2), env="kitchen", skill_type="discrete",
+                              skill_dim=4, eval_every=2, checkpoint_every=2)
+    train(cfg)
+    table = analysis.kitchen_tasks_table(analysis.load_runs([tmp_path / "runs"]), [400])
+    assert table.select("steps", "env", "method", "n_seeds").rows() == [(400, "kitchen", "metra", 1)]
+    assert cli.main(["analyze", str(tmp_path / "runs")]) == 0
+    out = capsys.readouterr().out
+    assert "Kitchen: tasks completed" in out and "tasks (of 6)" in out
