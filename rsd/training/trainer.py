@@ -59,6 +59,7 @@ from rsd.storage.runfiles import remove_stale_temporaries
 from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
 from rsd.training.collect import Collector
 from rsd.training.diagnostics import representation_spread, weight_evenness
+from rsd.training.timing import PartTimes
 
 
 class TrainingDiverged(RuntimeError):
@@ -151,14 +152,11 @@ class Trainer:
 
     def run_epoch(self) -> dict[str, float]:
         cfg = self.cfg
-        times: dict[str, float] = {}
-        t = time.perf_counter()
-        skills, row = self.choose_skills()
-        times["time_generator"] = time.perf_counter() - t
-
-        t = time.perf_counter()
-        paths = self.collector.collect(self.agent.act, skills, deterministic=False)
-        times["time_collect"] = time.perf_counter() - t
+        times = PartTimes(("generator", "collect", "sample", "representation", "sac"))
+        with times.part("generator"):
+            skills, row = self.choose_skills()
+        with times.part("collect"):
+            paths = self.collector.collect(self.agent.act, skills, deterministic=False)
         self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
         self.train_coverage.add(paths.xy[:, 1:].reshape(-1, 2))
         # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action), with φ
@@ -173,24 +171,20 @@ class Trainer:
         self.buffer_ready = self.buffer_ready or len(self.buffer) >= cfg.min_buffer_size
 
         sums: dict[str, float] = {}
-        t_sample = t_repr = t_sac = 0.0
         if self.buffer_ready:
             for _ in range(cfg.grad_steps_per_epoch):
-                t0 = time.perf_counter()
-                batch = Batch.from_numpy(self.buffer.sample(cfg.batch_size), self.device)
-                t1 = time.perf_counter()
-                m = self.method.update_representation(batch)
-                rewards = self.method.rewards(batch)
-                t2 = time.perf_counter()
-                m.update(self.agent.update(batch, rewards))
-                t3 = time.perf_counter()
-                t_sample, t_repr, t_sac = t_sample + t1 - t0, t_repr + t2 - t1, t_sac + t3 - t2
+                with times.part("sample"):
+                    batch = Batch.from_numpy(self.buffer.sample(cfg.batch_size), self.device)
+                with times.part("representation"):
+                    m = self.method.update_representation(batch)
+                    rewards = self.method.rewards(batch)
+                with times.part("sac"):
+                    m.update(self.agent.update(batch, rewards))
                 for k, v in m.items():
                     sums[k] = sums.get(k, 0.0) + v
             self.grad_steps += cfg.grad_steps_per_epoch
             row.update({k: v / cfg.grad_steps_per_epoch for k, v in sums.items()})
-        times.update(time_sample=t_sample, time_representation=t_repr, time_sac=t_sac)
-        row.update(times)
+        row.update(times.row())
         row.update(epoch=self.epoch, env_steps=self.env_steps, grad_steps=self.grad_steps,
                    buffer_size=len(self.buffer), train_cover_coords=self.train_coverage.count())
         return row
