@@ -199,6 +199,12 @@ def _shown(data: pl.DataFrame, keys: Sequence[str], cells: dict[str, Callable[[d
     return headers, rows, set(range(len(keys), len(headers)))
 
 
+def _steps_first(rows: list[list[str]], right: set[int]) -> list[list[str]]:
+    """Rows whose first cell is an env-step count, shown with thousands separators and right-aligned."""
+    right.add(0)
+    return [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
+
+
 def _cover_table(runs: Runs, args: argparse.Namespace) -> Table:
     from rsd import analysis
 
@@ -218,8 +224,7 @@ def _cover_table(runs: Runs, args: argparse.Namespace) -> Table:
     }
     headers, rows, right = _shown(data, keys, cells)
     if args.at_steps:
-        rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
-        right.add(0)
+        rows = _steps_first(rows, right)
     return Table("cover", title, data, headers, rows, right)
 
 
@@ -234,8 +239,7 @@ def _paired_table(runs: Runs, args: argparse.Namespace) -> Table:
         "seeds a > b / a < b / pairs": lambda r: f"{r['wins']} / {r['losses']} / {r['n_pairs']}",
     }
     headers, rows, right = _shown(data, ["steps", "env", "a", "b"], cells)
-    rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
-    right.add(0)
+    rows = _steps_first(rows, right)
     title = (f"CoverCoords ({args.protocol} protocol), groups compared seed by seed: mean difference, bootstrap "
              "interval, exact sign-flip test")
     return Table("paired", title, data, headers, rows, right)
@@ -254,8 +258,7 @@ def _kitchen_table(runs: Runs, args: argparse.Namespace) -> Table:
     keys = ["steps", *args.by] if args.at_steps else list(args.by)
     headers, rows, right = _shown(data, keys, cells)
     if args.at_steps:
-        rows = [[fmt_steps(int(row[0]))] + row[1:] for row in rows]
-        right.add(0)
+        rows = _steps_first(rows, right)
     title = "Kitchen: tasks completed by the skills (any trajectory), mean ± std over seeds"
     return Table("kitchen", title, data, headers, rows, right)
 
