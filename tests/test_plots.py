@@ -151,6 +151,19 @@ def test_regret_entropy_with_nans(tmp_path, rng):
                                         title="x"))
 
 
+def test_regret_entropy_draws_the_regret_spread_as_a_band(tmp_path, rng):
+    steps = np.arange(20) * 48_000
+    regret, entropy = rng.normal(0, 0.1, 20), rng.normal(2, 0.1, 20)
+    plain = plots.regret_entropy(steps, regret, entropy, tmp_path / "plain.png")
+    spread = np.full(20, 0.5)
+    spread[::4] = np.nan
+    banded = plots.regret_entropy(steps, regret, entropy, tmp_path / "band.png", regret_std=spread)
+    assert_picture(banded)
+    assert banded.read_bytes() != plain.read_bytes()
+    with pytest.raises(ValueError, match="regret_std must have the shape"):
+        plots.regret_entropy(steps, regret, entropy, tmp_path / "bad.png", regret_std=np.ones(3))
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # 5: zero-shot goals
 

@@ -119,7 +119,7 @@ class DiscreteSkillGenerator:
             self._theta.zero_()
         self._theta.grad = None
         self._optimizer = torch.optim.Adam([self._theta], lr=self.lr)
-        losses, regrets, values = [], [], []
+        losses, regrets, spreads, values = [], [], [], []
         for _ in range(self.steps):
             log_p = F.log_softmax(torch.tanh(self._theta), dim=-1)
             index = torch.as_tensor(self._rng.choice(self.skill_dim, size=self.batch, p=self.probabilities()),
@@ -141,10 +141,12 @@ class DiscreteSkillGenerator:
             self._optimizer.step()
             losses.append(float(loss.detach()))
             regrets.append(float(r.mean()))
+            spreads.append(float(r.std()))
             values.append(float(v.mean()))
         self._stage_epoch = 0
         self._num_boundaries += 1
         return {"stage_boundary": 1.0, "gen_loss": float(np.mean(losses)), "regret_mean": float(np.mean(regrets)),
+                "regret_std": float(np.mean(spreads)),
                 "gen_value": float(np.mean(values)), "gen_entropy": float(-(self.probabilities()
                                                                             * np.log(self.probabilities())).sum())}
 

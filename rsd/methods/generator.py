@@ -75,6 +75,7 @@ INFO_KEYS = (
     "gen_confidence",
     "gen_value",
     "regret_mean",
+    "regret_std",
     "population_size",
     "population_entropy",
 )
@@ -191,6 +192,7 @@ class _StepStats:
     confidence: float
     value: float
     regret: float
+    regret_std: float
 
 
 class SkillSelection(NamedTuple):
@@ -457,6 +459,7 @@ class SkillGenerator:
                 gen_confidence=stats.confidence,
                 gen_value=stats.value,
                 regret_mean=stats.regret,
+                regret_std=stats.regret_std,
             )
         return info
 
@@ -519,6 +522,7 @@ class SkillGenerator:
             confidence=math.nan if conf_mean is None else float(conf_mean.detach()),
             value=math.nan if value is None else float(value.mean()),
             regret=float(r.mean()),
+            regret_std=float(r.std()) if r.numel() > 1 else math.nan,
         )
 
     def _window_samples(self, means: Tensor, stds: Tensor) -> Tensor:

@@ -19,10 +19,11 @@ metrics.parquet columns used by analysis
     eval_cover_coords_authors / eval_cover_coords_metra (CoverCoords of the periodic evaluation, by
     protocol; null on epochs without evaluation), eval_fd_{variant} / eval_ar_{variant} (zero-shot FD and
     AR when the periodic evaluation runs goals, `eval_zero_shot`), and for RSD (null where not computed that epoch):
-    regret_mean, population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
+    regret_mean, regret_std (the regret's spread over the skills it was estimated for), population_size, population_entropy (entropy of P_z), gen_entropy, gen_kl,
     gen_confidence, gen_loss, stage_boundary (1.0 on the epochs a stage ended), population_weight_evenness;
     for every method repr_extent and repr_effective_rank of the epoch's final-state representations
-    (rsd.training.diagnostics: a collapsed seed shows an effective rank near 1).
+    (rsd.training.diagnostics: a collapsed seed shows an effective rank near 1); on the kitchen
+    eval_kitchen_tasks, eval_kitchen_tasks_all and eval_kitchen_<task> (rsd.evaluation.kitchen).
 
 eval.parquet columns
     common:  run (folder name), env, method, seed, epoch (checkpoint epoch: epochs trained), env_steps,

@@ -81,10 +81,12 @@ def _population_pictures(run_path: Path, out: Path, cfg: TrainConfig, method: An
         frame = pl.read_parquet(metrics)
         if {"regret_mean", "population_entropy"} <= set(frame.columns):
             frame = frame.filter(pl.col("epoch") < outcome.epoch)
+            spread = (frame["regret_std"].cast(pl.Float64).fill_null(np.nan).to_numpy()
+                      if "regret_std" in frame.columns else None)
             written.append(plots.regret_entropy(
                 frame["env_steps"].to_numpy(), frame["regret_mean"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
                 frame["population_entropy"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
-                out / "regret_entropy.png", title=f"RSD on {cfg.env}: regret and P_z entropy"))
+                out / "regret_entropy.png", regret_std=spread, title=f"RSD on {cfg.env}: regret and P_z entropy"))
     return written
 
 

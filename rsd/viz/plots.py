@@ -570,8 +570,12 @@ def _short_formatter() -> Any:
 
 
 def regret_entropy(env_steps: ArrayLike, regret: ArrayLike, entropy: ArrayLike, path: str | os.PathLike[str],
-                   *, title: str | None = None, dpi: int = _DPI) -> Path:
+                   *, regret_std: ArrayLike | None = None, title: str | None = None, dpi: int = _DPI) -> Path:
     """Fig. 7: mean regret (top) and the entropy of P_z (bottom) over env steps, sharing the x axis.
+
+    ``regret_std`` (optional): the spread of the regret over the skills it was estimated for, drawn as a band
+    of ± one std around the mean, so a regret that is mostly noise (a band far wider than the mean's moves)
+    is visible.
 
     NaN values (epochs where a quantity was not computed) are dropped, not drawn; a series with no value
     says so in its panel. ``env_steps`` must be finite; points are drawn in order of env steps.
@@ -585,8 +589,15 @@ def regret_entropy(env_steps: ArrayLike, regret: ArrayLike, entropy: ArrayLike, 
     for name, a in (("regret", reg), ("entropy", ent)):
         if a.shape != steps.shape:
             raise ValueError(f"{name} must have the shape of env_steps {steps.shape}, got {a.shape}")
+    spread = None
+    if regret_std is not None:
+        spread = _array("regret_std", regret_std, allow_nan=True)
+        if spread.shape != steps.shape:
+            raise ValueError(f"regret_std must have the shape of env_steps {steps.shape}, got {spread.shape}")
     order = np.argsort(steps, kind="stable")
     steps, reg, ent = steps[order], reg[order], ent[order]
+    if spread is not None:
+        spread = spread[order]
 
     fig = _figure(6.0, 4.6)
     fig.set_layout_engine("constrained")
@@ -597,6 +608,12 @@ def regret_entropy(env_steps: ArrayLike, regret: ArrayLike, entropy: ArrayLike, 
         if keep.any():
             marker = "o" if keep.sum() <= 60 else None
             ax.plot(steps[keep], values[keep], color=colour, marker=marker, markersize=3, linewidth=1.4)
+            if ax is top and spread is not None:
+                band = keep & np.isfinite(spread)
+                ax.fill_between(steps[band], (values - spread)[band], (values + spread)[band], color=colour,
+                                alpha=0.18, linewidth=0, label="± std over the skills")
+                if band.any():
+                    ax.legend(fontsize=7, loc="upper right")
         else:
             ax.text(0.5, 0.5, "not computed", transform=ax.transAxes, ha="center", va="center", color="0.4")
         ax.set_ylabel(label, fontsize=9)
