@@ -320,3 +320,12 @@ def test_import_is_light():
         "assert 'matplotlib.pyplot' not in sys.modules, 'rsd.viz.plots must not use pyplot'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_kitchen_tasks_picture(tmp_path):
+    steps = np.array([100_000, 200_000, 300_000])
+    done = np.array([[1, 0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 1, 0, 0], [1, 1, 1, 0, 1, 0, 1]], bool)
+    names = [f"task {i}" for i in range(7)]
+    assert_picture(plots.kitchen_tasks(steps, done, names, tmp_path / "k.png", counted=6))
+    with pytest.raises(ValueError, match=r"completed must have shape \[E, K\]"):
+        plots.kitchen_tasks(steps, done[:, :6], names, tmp_path / "bad.png")

@@ -58,9 +58,32 @@ def draw_evaluation(run_path: Path, cfg: TrainConfig, method: Any, outcome: Any)
             antmaze_units=paper_view,
             title=f"{g.variant} zero-shot on {cfg.env}, epoch {outcome.epoch}: FD {g.fd:.2f}, AR {g.ar:.2f} "
                   f"({g.success_rule})"))
+    if outcome.kitchen is not None:
+        written.append(_kitchen_picture(run_path, out, outcome))
     if outcome.population is not None:
         written += _population_pictures(run_path, out, cfg, method, outcome)
     return written
+
+
+def _kitchen_picture(run_path: Path, out: Path, outcome: Any) -> Path:
+    """kitchen_tasks.png: the earlier evaluations' tasks (metrics.parquet) and this one's."""
+    from rsd.envs.kitchen import METRA_TASKS, TASKS
+
+    steps, rows = [], []
+    metrics = run_path / METRICS_FILE
+    columns = [f"eval_kitchen_{t}" for t in TASKS]
+    if metrics.exists():
+        frame = pl.read_parquet(metrics)
+        if set(columns) <= set(frame.columns):
+            frame = frame.filter((pl.col("epoch") < outcome.epoch) & pl.col(columns[0]).is_not_null())
+            steps += frame["env_steps"].to_list()
+            rows += [[bool(v) for v in r] for r in frame.select(columns).rows()]
+    steps.append(outcome.env_steps)
+    rows.append(outcome.kitchen.completed.tolist())
+    return plots.kitchen_tasks(np.asarray(steps), np.asarray(rows), TASKS, out / "kitchen_tasks.png",
+                               counted=len(METRA_TASKS),
+                               title=f"kitchen: tasks completed, {outcome.kitchen.tasks} of METRA's six at epoch "
+                                     f"{outcome.epoch} ({outcome.kitchen.tasks_all} of seven)")
 
 
 def _population_pictures(run_path: Path, out: Path, cfg: TrainConfig, method: Any, outcome: Any) -> list[Path]:

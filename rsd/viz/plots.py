@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DensityPanel",
+    "kitchen_tasks",
     "maze_trajectories",
     "mixture_density",
     "population_density",
@@ -692,4 +693,42 @@ def zero_shot_goals(env: str, goals: ArrayLike, xy: ArrayLike, success: ArrayLik
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     ax.set_title(_wrap(title if title is not None else f"{env}: zero-shot goals, {k}/{total} reached", 6.0),
                  fontsize=10)
+    return _save(fig, out, dpi)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# 6. Kitchen tasks over training (the appendix's experiment)
+
+
+def kitchen_tasks(env_steps: ArrayLike, completed: ArrayLike, tasks: Sequence[str], path: str | os.PathLike[str],
+                  *, counted: int | None = None, title: str | None = None, dpi: int = _DPI) -> Path:
+    """Which kitchen task the skills completed at each evaluation: one row per task (filled = completed),
+    one column per evaluation at ``env_steps`` [E], ``completed`` [E, K] booleans; above it the count of
+    the first ``counted`` tasks (all by default), the number the appendix's table reports."""
+    out = _png_path(path)
+    steps = _array("env_steps", env_steps)
+    done = np.asarray(completed)
+    if steps.ndim != 1 or steps.size == 0:
+        raise ValueError(f"env_steps must be 1-D and non-empty, got shape {steps.shape}")
+    if done.shape != (steps.size, len(tasks)):
+        raise ValueError(f"completed must have shape [E, K] = ({steps.size}, {len(tasks)}), got {done.shape}")
+    done = done.astype(bool)
+    k = len(tasks) if counted is None else int(counted)
+    order = np.argsort(steps, kind="stable")
+    steps, done = steps[order], done[order]
+    fig = _figure(max(5.0, 0.35 * steps.size + 2.5), 0.32 * len(tasks) + 2.2)
+    fig.set_layout_engine("constrained")
+    top, grid = fig.subplots(2, 1, sharex=True, height_ratios=[1.0, 0.45 * len(tasks)])
+    x = np.arange(steps.size)
+    top.plot(x, done[:, :k].sum(axis=1), color="tab:green", marker="o", markersize=3, linewidth=1.4)
+    top.set_ylim(-0.3, k + 0.3)
+    top.set_ylabel(f"tasks (of {k})", fontsize=9)
+    top.grid(True, color="0.9", linewidth=0.6)
+    grid.imshow(done.T, aspect="auto", cmap="Greens", vmin=0, vmax=1.4, interpolation="nearest")
+    grid.set_yticks(range(len(tasks)), [t.replace("_", " ") for t in tasks], fontsize=8)
+    labels = [f"{s / 1000:g}k" for s in steps]
+    stride = max(1, steps.size // 12)
+    grid.set_xticks(x[::stride], labels[::stride], fontsize=7)
+    grid.set_xlabel("env steps")
+    fig.suptitle(_wrap(title if title is not None else "kitchen tasks completed by the skills", 6.0), fontsize=10)
     return _save(fig, out, dpi)
