@@ -257,11 +257,33 @@ def _unknown(kind: str, value: object, valid: tuple[str, ...]) -> ConfigError:
     return ConfigError(f"unknown {kind} {value!r}; valid {kind}s are: {', '.join(valid)}")
 
 
+#: Per env, the values that every preset takes there (after the preset's own). The kitchen runs METRA's kitchen
+#: recipe (its README: T 50, 8 paths per epoch, 100 gradient steps, minibatch 256, buffer 1e5, discrete skills
+#: of dimension 24) with state observations; evaluations every 125 epochs = 50,000 steps, so the appendix's
+#: 100k / 200k / 300k / 400k steps are evaluated (docs/reference.md §9.4).
+ENV_VALUES: dict[str, dict[str, Any]] = {
+    "kitchen": {
+        "max_path_length": 50,
+        "trajectories_per_epoch": 8,
+        "grad_steps_per_epoch": 100,
+        "batch_size": 256,
+        "buffer_size": 100_000,
+        "skill_type": "discrete",
+        "total_env_steps": 400_000,
+        "eval_every": 125,
+        "checkpoint_every": 50,
+    },
+}
+
+
 def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-large", **overrides: Any) -> TrainConfig:
-    """TrainConfig for ``preset`` with ``method``/``env`` set and keyword overrides applied (not yet resolved)."""
+    """TrainConfig for ``preset`` with ``method``/``env`` set and keyword overrides applied (not yet resolved).
+
+    The preset's values come first, then the env's (:data:`ENV_VALUES`), then ``overrides``."""
     if preset not in PRESETS:
         raise _unknown("preset", preset, PRESETS)
-    values: dict[str, Any] = {**PRESET_VALUES[preset], "preset": preset, "method": method, "env": env}
+    values: dict[str, Any] = {**PRESET_VALUES[preset], **ENV_VALUES.get(env, {}), "preset": preset,
+                              "method": method, "env": env}
     for key, value in overrides.items():
         if key == "preset":
             raise ConfigError("the preset is chosen by make_config's first argument, not an override")

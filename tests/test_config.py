@@ -120,6 +120,8 @@ def test_every_preset_method_env_validates():
     for preset in C.PRESETS:
         for method in C.METHODS:
             for env in C.ENV_NAMES:
+                if (method, env) == ("dads", "kitchen"):  # discrete skills by default there; DADS has none
+                    continue
                 C.validate(C.make_config(preset, method, env))
 
 
@@ -344,3 +346,18 @@ def test_docs_config_md_covers_every_field():
     text = doc.read_text()
     for name in C.FIELD_NAMES:
         assert f"`{name}`" in text, name
+
+
+def test_the_kitchen_takes_metras_kitchen_recipe_under_every_preset():
+    for preset in C.PRESETS:
+        cfg = C.resolve(C.make_config(preset, "rsd", "kitchen"))
+        assert (cfg.max_path_length, cfg.trajectories_per_epoch, cfg.grad_steps_per_epoch) == (50, 8, 100)
+        assert (cfg.batch_size, cfg.buffer_size, cfg.skill_type, cfg.skill_dim) == (256, 100_000, "discrete", 24)
+        assert cfg.total_env_steps == 400_000 and cfg.eval_every * 50 * 8 == 50_000
+    assert C.make_config("cpu", "rsd", "kitchen").hidden_dim == 256
+    assert C.make_config("paper", "rsd", "kitchen").hidden_dim == 1024
+    # overrides still win, and other envs are untouched
+    assert C.make_config("cpu", "metra", "kitchen", skill_type="continuous").skill_type == "continuous"
+    assert C.make_config("cpu", "rsd", "pointmaze-large").max_path_length == 300
+    with pytest.raises(ConfigError, match="not defined for dads"):
+        C.validate(C.resolve(C.make_config("cpu", "dads", "kitchen")))
