@@ -208,7 +208,7 @@ class SkillGenerator:
 
     Once per epoch, before rollouts, the trainer calls :meth:`select_skills`; after rollouts it
     passes the ψ of each path's last observation to :meth:`record_final_states`. When the returned
-    info has ``stage_boundary == 1.0`` the trainer snapshots its agent (π, Q1, Q2, log α) as the
+    selection has ``stage_ended`` the trainer snapshots its agent (π, Q1, Q2, log α) as the
     "previous-stage" agent for the regret V_current − V_last (docs/reference.md §7.3 step 6).
     """
 
