@@ -61,3 +61,13 @@ def test_tiles_and_labels():
     assert grid[0, 0, 0] == 10 and grid[0, 6, 0] == 20 and grid[4, 0, 0] == 30 and grid[4, 6, 0] == 0
     frame = np.full((40, 120, 3), 128, np.uint8)
     assert not np.array_equal(label(frame, "z=(+0.10)"), frame)
+
+
+def test_discrete_skills_get_one_tile_each_in_order(tmp_path, capsys):
+    run = train(tiny_config(tmp_path, "metra", epochs=2, checkpoint_every=2, skill_type="discrete", skill_dim=3))
+    out = tmp_path / "grid.gif"
+    code, _, err = video(capsys, run, "--skills", "9", "--steps", "2", "--size", "32", "--out", out)
+    assert code == 0, err
+    frame = imageio.mimread(out)[0]
+    # 3 distinct one-hot skills (not 9 random draws): a 2 × 2 grid of 32-pixel tiles.
+    assert frame.shape[:2] == (64, 64)

@@ -75,7 +75,12 @@ def record_skills(agent: Any, out: str | os.PathLike[str], *, skills: int = 9, s
     if skills > 64:
         raise ValueError(f"skills must be at most 64 (one tile each); got {skills}")
     steps = steps or agent.config.max_path_length
-    z = agent.sample_skills(skills, seed=seed)
+    if getattr(agent.config, "skill_type", "continuous") == "discrete":
+        # One tile per distinct one-hot skill (the first ``skills`` of them), not random draws that repeat.
+        skills = min(skills, agent.skill_dim)
+        z = np.eye(agent.skill_dim, dtype=np.float32)[:skills]
+    else:
+        z = agent.sample_skills(skills, seed=seed)
     envs = [make_env(agent.config.env, seed=seed + i, max_episode_steps=steps, render_mode="rgb_array",
                      width=size, height=size) for i in range(skills)]
     columns = math.ceil(math.sqrt(skills))
