@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from rsd import config as config_mod
+from rsd.cli._parsers import add_command
 from rsd.storage.results import COVER_PROTOCOLS, EVAL_FILE
 
 if TYPE_CHECKING:
@@ -115,13 +116,8 @@ def parse_tables(text: str) -> list[str]:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "analyze",
-        help="tables and curves over many run folders",
-        description=DESCRIPTION,
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = add_command(sub, "analyze", help="tables and curves over many run folders", description=DESCRIPTION,
+                    epilog=EXAMPLES)
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run folders, folders of run folders, or globs")
     p.add_argument("--by", type=parse_by, default=DEFAULT_BY, metavar="KEYS",
                    help="comma-separated grouping keys: env, method, preset, seed, run or any config field "

@@ -11,6 +11,7 @@ import argparse
 import sys
 from typing import Any
 
+from rsd.cli._parsers import add_command
 from rsd.storage.results import COVER_PROTOCOLS, SUCCESS_RULES
 
 EXAMPLES = """\
@@ -25,13 +26,8 @@ Zero-shot variants per method: rsd → rsd; metra → metra-d, metra-f; lsd → 
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "eval",
-        help="evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures",
-        description=__doc__,
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = add_command(sub, "eval", help="evaluate a run's checkpoint: CoverCoords, zero-shot goals, pictures",
+                    description=__doc__, epilog=EXAMPLES)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by rsd train")
     p.add_argument("--checkpoint", default=None, metavar="N|all",
                    help="checkpoint epoch to evaluate, or 'all' (default: the newest valid one)")

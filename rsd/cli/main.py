@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from rsd import config as config_mod
+from rsd.cli._parsers import add_command
 from rsd.config import ConfigError, TrainConfig
 
 EXIT_USAGE = 2
@@ -79,13 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_train(sub: Any) -> None:
     mutable = ", ".join(sorted(config_mod.RESUME_MUTABLE_FIELDS))
-    p = sub.add_parser(
-        "train",
-        help="train one agent",
-        description="Train one agent and print the run folder.",
-        epilog=TRAIN_EXAMPLES.format(mutable=mutable) + config_mod.describe_fields(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = add_command(sub, "train", help="train one agent", description="Train one agent and print the run folder.",
+                    epilog=TRAIN_EXAMPLES.format(mutable=mutable) + config_mod.describe_fields())
     # Defaults are None so that "given" can be told from "not given" (needed for --resume).
     p.add_argument("--env", help=f"environment: {', '.join(config_mod.ENV_NAMES)}")
     p.add_argument("--method", help=f"algorithm: {', '.join(config_mod.METHODS)}")

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rsd import config as config_mod
+from rsd.cli._parsers import add_command
 from rsd.config import ConfigError
 
 EXIT_INTERRUPTED = 130
@@ -29,13 +30,9 @@ already finished), 1 when any failed, 2 on bad arguments (nothing is written), 1
 
 def add_parser(sub: Any) -> None:
     """Register ``rsd sweep`` (no heavy imports here: building the parser stays fast)."""
-    p = sub.add_parser(
-        "sweep",
-        help="many runs: envs × methods × seeds, locally or through Ray",
-        description="Train every combination of --env × --method × --seeds, each in its own run folder.",
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = add_command(sub, "sweep", help="many runs: envs × methods × seeds, locally or through Ray",
+                    description="Train every combination of --env × --method × --seeds, each in its own run folder.",
+                    epilog=EXAMPLES)
     p.add_argument("--env", required=True,
                    help=f"comma-separated environments: {', '.join(config_mod.ENV_NAMES)}")
     p.add_argument("--method", required=True, help=f"comma-separated algorithms: {', '.join(config_mod.METHODS)}")

@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rsd.cli._parsers import add_command
+
 EXAMPLES = """\
 examples:
   rsd video runs/pointmaze-large__rsd__0__20261213-101500              # 9 skills, newest checkpoint
@@ -19,8 +21,8 @@ examples:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("video", help="record a grid of skill rollouts (MP4 or GIF)", description=__doc__,
-                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = add_command(sub, "video", help="record a grid of skill rollouts (MP4 or GIF)", description=__doc__,
+                    epilog=EXAMPLES)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by rsd train")
     p.add_argument("--checkpoint", type=int, default=None, metavar="N",
                    help="checkpoint epoch (default: the newest valid one)")

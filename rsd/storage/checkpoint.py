@@ -24,7 +24,14 @@ from typing import Any
 
 from rsd import config as config_mod
 from rsd.storage.results import CHECKPOINT_DIR, CONFIG_FILE
-from rsd.storage.runfiles import atomic_write, atomic_write_json, file_sha256, fsync_dir
+from rsd.storage.runfiles import (
+    RunFileError,
+    atomic_write,
+    atomic_write_json,
+    file_sha256,
+    fsync_dir,
+    read_json,
+)
 
 STATE_FILE = "state.pt"
 REPLAY_FILE = "replay.rsdbuf"
@@ -188,9 +195,9 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not manifest_path.is_file():
         raise CheckpointError(f"{manifest_path}: missing — the checkpoint write did not complete")
     try:
-        manifest = json.loads(manifest_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{manifest_path}: unreadable or corrupt ({e})") from None
+        manifest = read_json(manifest_path)
+    except RunFileError as e:
+        raise CheckpointError(str(e)) from None
     if not isinstance(manifest, dict) or not isinstance(manifest.get("files"), dict):
         raise CheckpointError(f"{manifest_path}: malformed (no 'files' table)")
     if manifest.get("format") != FORMAT:

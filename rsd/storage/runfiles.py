@@ -41,6 +41,15 @@ class RunFileError(ValueError):
     """A run-folder file is damaged, missing beside its checksum, or its checksum file is malformed."""
 
 
+def read_json(path: Path) -> Any:
+    """The JSON value stored in ``path``; RunFileError "PATH: unreadable or corrupt (why)" when it cannot be read
+    or parsed (config.json, checkpoint manifests)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise RunFileError(f"{path}: unreadable or corrupt ({e})") from None
+
+
 # ---------------------------------------------------------------- atomic files
 
 

@@ -16,7 +16,6 @@ over the old one, so a crash leaves either the old or the new version, never a h
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 import numbers
 import os
@@ -46,6 +45,7 @@ from rsd.storage.runfiles import (  # noqa: F401  (re-exported: the run folder's
     atomic_write_bytes,
     atomic_write_json,
     fsync_dir,
+    read_json,
     read_parquet_checked,
     remove_stale_temporaries,
     verify,
@@ -162,9 +162,9 @@ class RunDir:
         if not cfg_file.is_file():
             raise RunDirError(f"{cfg_file}: missing; {str(path)!r} is not a run folder")
         try:
-            data = json.loads(cfg_file.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise RunDirError(f"{cfg_file}: unreadable ({e})") from None
+            data = read_json(cfg_file)
+        except RunFileError as e:
+            raise RunDirError(str(e)) from None
         if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
             raise RunDirError(f"{cfg_file}: no 'config' object")
         try:
