@@ -1,0 +1,88 @@
+"""N networks of one shape as one: stacked weights, every layer one batched product over the seed axis.
+
+The building block of training several seeds in one process: a step of N seeds' MLPs costs one
+``torch.baddbmm`` per layer instead of N ``addmm`` calls, which amortises the per-kernel overhead that
+dominates a 2×256 network's step on a CPU (and the launch overhead on a GPU). ``EnsembleMLP.from_mlps``
+stacks existing :class:`rsd.nets.MLP` networks (so each seed keeps the initial weights its own stream
+gave it) and ``member`` copies one back out; ``tests/test_ensemble.py`` checks that outputs and gradients
+equal the separate networks'. ``benches/python/bench_ensemble.py`` measures the speed.
+
+Not yet used by the trainer: the vectorised trainer that will use it is not built.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+from torch import Tensor, nn
+
+from rsd.nets import MLP
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` linear layers ``in_features → out_features``: input ``[n, B, in]`` → output ``[n, B, out]``."""
+
+    def __init__(self, n: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        if n < 1 or in_features < 1 or out_features < 1:
+            raise ValueError(f"n, in_features and out_features must be >= 1; got {n}, {in_features}, {out_features}")
+        self.weight = nn.Parameter(torch.empty(n, in_features, out_features))
+        self.bias = nn.Parameter(torch.zeros(n, 1, out_features))
+        for i in range(n):  # each member initialised as nn.Linear initialises one
+            layer = nn.Linear(in_features, out_features)
+            with torch.no_grad():
+                self.weight[i].copy_(layer.weight.T)
+                self.bias[i, 0].copy_(layer.bias)
+
+    @property
+    def n(self) -> int:
+        return int(self.weight.shape[0])
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 3 or x.shape[0] != self.n:
+            raise ValueError(f"input must have shape [n={self.n}, batch, features]; got {tuple(x.shape)}")
+        return torch.baddbmm(self.bias, x, self.weight)
+
+    @classmethod
+    def from_linears(cls, layers: Sequence[nn.Linear]) -> EnsembleLinear:
+        """The layers stacked (copies: the ensemble trains its own weights)."""
+        first = layers[0]
+        out = cls(len(layers), first.in_features, first.out_features)
+        with torch.no_grad():
+            out.weight.copy_(torch.stack([layer.weight.T for layer in layers]))
+            out.bias.copy_(torch.stack([layer.bias[None] for layer in layers]))
+        return out
+
+
+class EnsembleMLP(nn.Module):
+    """``n`` MLPs of one shape (hidden layers with ``activation``, a linear output)."""
+
+    def __init__(self, n: int, sizes: Sequence[int], activation: Callable[[Tensor], Tensor] = torch.relu) -> None:
+        super().__init__()
+        if len(sizes) < 2:
+            raise ValueError(f"sizes must list at least the input and output widths; got {list(sizes)}")
+        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.activation = activation
+
+    def forward(self, x: Tensor) -> Tensor:
+        for layer in self.layers[:-1]:
+            x = self.activation(layer(x))
+        return self.layers[-1](x)
+
+    @classmethod
+    def from_mlps(cls, mlps: Sequence[MLP]) -> EnsembleMLP:
+        """Stack :class:`rsd.nets.MLP` networks of one shape (no spectral norm)."""
+        if any(m.spectral_norm for m in mlps):
+            raise ValueError("spectral-norm MLPs (LSD's φ) cannot be stacked")
+        first = mlps[0]
+        sizes = [first.hidden[0].in_features, *(h.out_features for h in first.hidden), first.output.out_features]
+        out = cls(len(mlps), sizes, first.activation)
+        for k in range(len(sizes) - 1):
+            layers = [(list(m.hidden) + [m.output])[k] for m in mlps]
+            out.layers[k] = EnsembleLinear.from_linears(layers)
+        return out
+
+    def member_weights(self, i: int) -> list[tuple[Tensor, Tensor]]:
+        """Member ``i``'s (weight [out, in], bias [out]) per layer, as nn.Linear stores them (copies)."""
+        return [(layer.weight[i].T.detach().clone(), layer.bias[i, 0].detach().clone()) for layer in self.layers]
