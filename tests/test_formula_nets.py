@@ -44,27 +44,28 @@ def test_policy_init_follows_the_authors():
     assert policy.net.activation is policy_tanh  # the bits of torch.tanh (tests/test_nets_policy_tanh.py)
 
 
+def relu_layers_with_zero_bias(*nets):
+    """Every layer of ``nets`` (ReLU MLPs) with its fan-in + fan-out; asserts the activation and zero biases."""
+    for net in nets:
+        assert net.activation is torch.relu
+        for layer in [*net.hidden, net.output]:
+            assert torch.count_nonzero(layer.bias) == 0
+            yield layer, layer.in_features + layer.out_features
+
+
 def test_q_init_is_xavier_normal_relu():
     torch.manual_seed(0)
     q = TwinQ(30, 2, 400, 2)
-    for net in (q.q1, q.q2):
-        assert net.activation is torch.relu
-        for layer in [*net.hidden, net.output]:
-            std = math.sqrt(2.0 / (layer.in_features + layer.out_features))
-            assert abs(layer.weight.std().item() / std - 1) < 0.15
-            assert torch.count_nonzero(layer.bias) == 0
+    for layer, fans in relu_layers_with_zero_bias(q.q1, q.q2):
+        assert abs(layer.weight.std().item() / math.sqrt(2.0 / fans) - 1) < 0.15
     assert not torch.equal(q.q1.hidden[0].weight, q.q2.hidden[0].weight)
 
 
 def test_encoder_init_is_xavier_uniform_and_std_starts_near_one():
     torch.manual_seed(0)
     enc = Encoder(6, 2, 64, 2)
-    for net in (enc.mean_net, enc.std_net):
-        assert net.activation is torch.relu
-        for layer in [*net.hidden, net.output]:
-            bound = math.sqrt(6.0 / (layer.in_features + layer.out_features))
-            assert layer.weight.abs().max() <= bound
-            assert torch.count_nonzero(layer.bias) == 0
+    for layer, fans in relu_layers_with_zero_bias(enc.mean_net, enc.std_net):
+        assert layer.weight.abs().max() <= math.sqrt(6.0 / fans)
     _, log_std = enc(torch.zeros(4, 6))
     assert torch.all(log_std == 0)  # zero input ⇒ output = bias = log(init_std 1)
 

@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from rsd.methods.generator import INFO_KEYS, REGRET_STD_EPS, SkillSelection
+from rsd.methods.generator import INFO_KEYS, REGRET_STD_EPS, SkillGenerator, SkillSelection
 
 STATE_FORMAT = "rsd.DiscreteSkillGenerator"
 STATE_VERSION = 1
@@ -63,13 +63,8 @@ class DiscreteSkillGenerator:
 
     # ---- read-only views ------------------------------------------------------------------
 
-    @property
-    def stage_epoch(self) -> int:
-        return self._stage_epoch
-
-    @property
-    def num_boundaries(self) -> int:
-        return self._num_boundaries
+    stage_epoch = SkillGenerator.stage_epoch
+    num_boundaries = SkillGenerator.num_boundaries
 
     def probabilities(self) -> np.ndarray:
         """The current softmax over the d skills."""
