@@ -8,43 +8,12 @@ from typing import Any
 import torch
 
 from rsd.batch import Batch
-from rsd.config import AUTO_MARKERS, auto_value
+from rsd.config import AUTO_MARKERS, auto_value, make_config, to_dict
 
-DEFAULTS: dict[str, Any] = dict(
-    env="pointmaze-large",
-    method="rsd",
-    seed=0,
-    device="cpu",
-    precision="fp32",
-    bf16_representation=False,
-    bf16_paired_phi=True,
-    max_path_length=300,
-    trajectories_per_epoch=16,
-    grad_steps_per_epoch=150,
-    batch_size=32,
-    hidden_dim=16,
-    hidden_layers=2,
-    skill_dim=0,
-    lr_policy=1e-4,
-    lr_q=1e-4,
-    lr_alpha=1e-4,
-    lr_phi=1e-3,
-    lr_dual=1e-4,
-    gamma=0.99,
-    tau=0.005,
-    alpha_init=0.01,
-    target_entropy_coef=1.0,
-    grad_clip_norm=-1.0,
-    dual_lambda_init=0.0,
-    dual_slack=1e-3,
-    repr_max_step=300,
-    repr_step_scale=1.0,
-    centring_weight=1.0,
-    dads_alt_skills=100,
-    lsd_spectral_norm=True,
-    baseline_settings="shared",
-    skill_type="continuous",
-)
+#: The authors' preset with tiny networks and batches: every TrainConfig field, so the methods and SAC read
+#: the same names and defaults they read in a run.
+DEFAULTS: dict[str, Any] = {**to_dict(make_config("authors", "rsd", "pointmaze-large")), "batch_size": 32,
+                            "hidden_dim": 16}
 
 OBS_DIM = 5
 ACTION_DIM = 2

@@ -26,7 +26,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from rsd.methods.generator import INFO_KEYS, REGRET_STD_EPS, SkillGenerator, SkillSelection
+from rsd.methods.generator import (
+    INFO_KEYS,
+    REGRET_STD_EPS,
+    SkillGenerator,
+    SkillSelection,
+)
 
 STATE_FORMAT = "rsd.DiscreteSkillGenerator"
 STATE_VERSION = 1

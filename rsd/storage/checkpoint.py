@@ -30,7 +30,7 @@ from rsd.storage.runfiles import (
     atomic_write_json,
     file_sha256,
     fsync_dir,
-    read_json,
+    read_json_object,
 )
 
 STATE_FILE = "state.pt"
@@ -192,14 +192,10 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any]:
     manifest_path = path / MANIFEST_FILE
     if not path.is_dir():
         raise CheckpointError(f"{path}: checkpoint folder does not exist")
-    if not manifest_path.is_file():
-        raise CheckpointError(f"{manifest_path}: missing — the checkpoint write did not complete")
     try:
-        manifest = read_json(manifest_path)
+        manifest = read_json_object(manifest_path, "files", " — the checkpoint write did not complete")
     except RunFileError as e:
         raise CheckpointError(str(e)) from None
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("files"), dict):
-        raise CheckpointError(f"{manifest_path}: malformed (no 'files' table)")
     if manifest.get("format") != FORMAT:
         raise CheckpointError(f"{manifest_path}: format {manifest.get('format')!r}, this version reads format {FORMAT}")
     for name in (STATE_FILE, REPLAY_FILE):

@@ -41,6 +41,17 @@ class RunFileError(ValueError):
     """A run-folder file is damaged, missing beside its checksum, or its checksum file is malformed."""
 
 
+def read_json_object(path: Path, key: str, missing: str) -> dict[str, Any]:
+    """The JSON object stored in ``path``, which must hold an object under ``key``; RunFileError when the file is
+    missing ("PATH: missing" + ``missing``, which says what that means), unreadable or corrupt, or malformed."""
+    if not Path(path).is_file():
+        raise RunFileError(f"{path}: missing{missing}")
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get(key), dict):
+        raise RunFileError(f"{path}: malformed (no {key!r} object)")
+    return data
+
+
 def read_json(path: Path) -> Any:
     """The JSON value stored in ``path``; RunFileError "PATH: unreadable or corrupt (why)" when it cannot be read
     or parsed (config.json, checkpoint manifests)."""

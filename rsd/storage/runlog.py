@@ -45,7 +45,7 @@ from rsd.storage.runfiles import (  # noqa: F401  (re-exported: the run folder's
     atomic_write_bytes,
     atomic_write_json,
     fsync_dir,
-    read_json,
+    read_json_object,
     read_parquet_checked,
     remove_stale_temporaries,
     verify,
@@ -159,14 +159,10 @@ class RunDir:
         if not path.is_dir():
             raise RunDirError(f"run folder {str(path)!r} does not exist")
         cfg_file = path / CONFIG_FILE
-        if not cfg_file.is_file():
-            raise RunDirError(f"{cfg_file}: missing; {str(path)!r} is not a run folder")
         try:
-            data = read_json(cfg_file)
+            data = read_json_object(cfg_file, "config", f"; {str(path)!r} is not a run folder")
         except RunFileError as e:
             raise RunDirError(str(e)) from None
-        if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
-            raise RunDirError(f"{cfg_file}: no 'config' object")
         try:
             cfg = config_mod.from_dict(data["config"])
             # Checked here, not when a file it names fails to load: the device may be another machine's.
