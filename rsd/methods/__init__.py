@@ -25,7 +25,7 @@ def make_method(
         cls = _CLASSES[name]
     except KeyError:
         raise ValueError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}") from None
-    if name == "rsd" and getattr(cfg, "skill_type", "continuous") == "discrete":
+    if name == "rsd" and cfg.skill_type == "discrete":
         cls = RSDDiscrete
     return cls(cfg, obs_dim, action_dim, skill_dim, device)
 

@@ -61,8 +61,8 @@ class Method(abc.ABC):
         self.skill_dim = skill_dim
         self.device = torch.device(device)
         self.grad_clip = float(resolved(cfg, "grad_clip_norm"))
-        #: one-hot skills (cfg.skill_type "discrete"); configs from before the field are continuous
-        self.discrete = getattr(cfg, "skill_type", "continuous") == "discrete"
+        #: one-hot skills (cfg.skill_type "discrete")
+        self.discrete = cfg.skill_type == "discrete"
         self.modules: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
 

@@ -212,6 +212,9 @@ class SkillGenerator:
     "previous-stage" agent for the regret V_current − V_last (docs/reference.md §7.3 step 6).
     """
 
+    #: the trainer passes ``regret(z) -> R`` (the discrete generator also wants the value V)
+    regret_returns_value = False
+
     def __init__(self, cfg: Any, skill_dim: int, seed: int, device: torch.device | str) -> None:
         if isinstance(skill_dim, bool) or not isinstance(skill_dim, (int, np.integer)) or skill_dim < 1:
             raise ValueError(f"skill_dim must be an int >= 1, got {skill_dim!r}")

@@ -142,7 +142,7 @@ class Trainer:
 
     def choose_skills(self) -> tuple[np.ndarray, dict[str, float]]:
         if self.generator is not None:
-            regret = self.regret_and_value if getattr(self.generator, "regret_returns_value", False) else self.regret
+            regret = self.regret_and_value if self.generator.regret_returns_value else self.regret
             skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, regret)
             if stage_ended:
                 self.last_agent = self.agent.snapshot()

@@ -75,7 +75,7 @@ def record_skills(agent: Any, out: str | os.PathLike[str], *, skills: int = 9, s
     if skills > 64:
         raise ValueError(f"skills must be at most 64 (one tile each); got {skills}")
     steps = steps or agent.config.max_path_length
-    if getattr(agent.config, "skill_type", "continuous") == "discrete":
+    if agent.config.skill_type == "discrete":
         # One tile per distinct one-hot skill (the first ``skills`` of them), not random draws that repeat.
         skills = min(skills, agent.skill_dim)
         z = np.eye(agent.skill_dim, dtype=np.float32)[:skills]
