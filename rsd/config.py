@@ -504,7 +504,7 @@ def _validate_ranges(cfg: TrainConfig) -> None:
     if cfg.skill_type == "discrete":
         if cfg.method == "dads":
             raise ConfigError("skill_type=discrete is not defined for dads (METRA's code runs DADS with continuous "
-                              "skills only); use continuous skills or another method")
+                              "skills only); give --set skill_type=continuous or pick another method")
         if cfg.skill_dim < 2:
             raise ConfigError(f"skill_type=discrete needs skill_dim >= 2 (one-hot skills); got {cfg.skill_dim}")
     if cfg.method == "rsd" and cfg.trajectories_per_epoch < 2:
