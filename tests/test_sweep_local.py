@@ -134,6 +134,11 @@ def test_sigterm_stops_the_workers_instead_of_leaving_them_training(tmp_path):
         text, _ = sweep_proc.communicate(timeout=90)
         assert sweep_proc.returncode == 130, text
         assert "interrupted" in text and "run the same command again" in text
+        # Children exit with the sweep; multiprocessing's resource tracker (also a child) may take a moment to
+        # notice its pipe closed. A worker left training would still be alive long after these 10 s.
+        settle = time.monotonic() + 10
+        while [p for p in workers if _alive(p)] and time.monotonic() < settle:
+            time.sleep(0.2)
         assert not [p for p in workers if _alive(p)], "workers outlived the sweep"
     finally:  # whatever failed above, leave no process behind
         for pid in [sweep_proc.pid, *workers]:
