@@ -202,7 +202,7 @@ def load(run_dir: str | os.PathLike[str], checkpoint: str | int = "latest", devi
     """The agent of ``run_dir`` at ``checkpoint`` ("latest": the newest valid one, or an epoch number), on
     ``device`` (default: the run's; ``"cpu"`` to act on a machine without its GPU)."""
     from rsd.config import validate_device
-    from rsd.envs import ENV_DIMS
+    from rsd.envs import ENV_DIMS, observation_size
 
     if checkpoint == "latest":
         epoch = None
@@ -216,5 +216,5 @@ def load(run_dir: str | os.PathLike[str], checkpoint: str | int = "latest", devi
     path = find_checkpoint(run, epoch)
     state, _ = load_checkpoint(path, run.config_hash, expected_config=run.config, map_location=cfg.device,
                                with_replay=False)
-    obs_dim, action_dim = ENV_DIMS[cfg.env]
+    obs_dim, action_dim = observation_size(cfg.env, cfg.obs_type, cfg.frame_stack), ENV_DIMS[cfg.env][1]
     return Agent(run, cfg, path, state, obs_dim, action_dim)

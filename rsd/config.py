@@ -42,6 +42,11 @@ STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
 EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
 BASELINE_SETTINGS: tuple[str, ...] = ("shared", "own")
 SKILL_TYPES: tuple[str, ...] = ("continuous", "discrete")
+OBS_TYPES: tuple[str, ...] = ("state", "pixels")
+#: The envs with pixel observations (``rsd.envs.PIXEL_ENVS``, which a test compares with this).
+PIXEL_ENVS: tuple[str, ...] = ("kitchen",)
+#: Features METRA's CNN encoder gives a 64×64 pixel observation (``rsd.nets.PixelEncoder``; a test checks it).
+PIXEL_FEATURES = 1536
 #: The environments `rsd.envs` registers (tests/test_config.py checks that the two agree). Listed here so that
 #: validating a config and building the CLI's help do not import gymnasium and mujoco.
 ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant", "kitchen")
@@ -127,6 +132,11 @@ class TrainConfig:
     # --- rollouts ---
     max_path_length: int = _f(300, "T: steps per trajectory, every path exactly T long (docs/reference.md §3)", "rollouts")
     trajectories_per_epoch: int = _f(16, "B: trajectories collected per epoch, one skill each (docs/reference.md §3)", "rollouts")
+    obs_type: str = _f(
+        "state", "state | pixels (kitchen only: METRA's 64×64 RGB frames, frame_stack of them stacked, each network "
+        "behind its own copy of METRA's CNN encoder; docs/envs.md, docs/reference.md §9.4)", "rollouts"
+    )
+    frame_stack: int = _f(3, "frames stacked in a pixel observation (METRA's kitchen: 3); unused with obs_type=state", "rollouts")
 
     # --- updates ---
     grad_steps_per_epoch: int = _f(150, "gradient iterations per epoch (docs/reference.md §3, trans_optimization_epochs)", "updates")
@@ -225,6 +235,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "eval_success_rule": SUCCESS_RULES,
     "baseline_settings": BASELINE_SETTINGS,
     "skill_type": SKILL_TYPES,
+    "obs_type": OBS_TYPES,
 }
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
@@ -276,13 +287,24 @@ ENV_VALUES: dict[str, dict[str, Any]] = {
 }
 
 
+#: Per (preset, env), values on top of :data:`ENV_VALUES`: the authors' and the paper's kitchen runs see pixels
+#: (METRA's kitchen recipe, which the RSD authors' code follows: its kitchen asserts a pixel encoder); the cpu
+#: preset keeps the kitchen's state observations, as a 2-core CPU cannot train the CNNs (docs/envs.md).
+PRESET_ENV_VALUES: dict[tuple[str, str], dict[str, Any]] = {
+    ("authors", "kitchen"): {"obs_type": "pixels"},
+    ("paper", "kitchen"): {"obs_type": "pixels"},
+}
+
+
 def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-large", **overrides: Any) -> TrainConfig:
     """TrainConfig for ``preset`` with ``method``/``env`` set and keyword overrides applied (not yet resolved).
 
-    The preset's values come first, then the env's (:data:`ENV_VALUES`), then ``overrides``."""
+    The preset's values come first, then the env's (:data:`ENV_VALUES`, :data:`PRESET_ENV_VALUES`), then
+    ``overrides``."""
     if preset not in PRESETS:
         raise _unknown("preset", preset, PRESETS)
-    values: dict[str, Any] = {**PRESET_VALUES[preset], **ENV_VALUES.get(env, {}), "preset": preset,
+    values: dict[str, Any] = {**PRESET_VALUES[preset], **ENV_VALUES.get(env, {}),
+                              **PRESET_ENV_VALUES.get((preset, env), {}), "preset": preset,
                               "method": method, "env": env}
     for key, value in overrides.items():
         if key == "preset":
@@ -365,6 +387,7 @@ _POSITIVE_INTS = (
     "stage_repeat",
     "fixed_stage_epochs",
     "dads_alt_skills",
+    "frame_stack",
 )
 _NON_NEGATIVE_INTS = ("seed", "eval_every", "torch_threads")
 _POSITIVE_FLOATS = ("repr_step_scale", "lr_policy", "lr_q", "lr_alpha", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
@@ -382,7 +405,8 @@ _NON_NEGATIVE_FLOATS = (
 def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     """Raise ConfigError naming the first problem found; auto values are checked after :func:`resolve`.
 
-    ``device_must_exist=False`` checks only the device's spelling (a stored run opened on another machine).
+    ``device_must_exist=False`` checks only the device's spelling (a stored run opened on another machine), and
+    does not try the renderer pixel observations need.
     """
     _validate_types(cfg)
     if cfg.method not in METHODS:
@@ -406,10 +430,12 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     for name in _NON_NEGATIVE_INTS + _NON_NEGATIVE_FLOATS:
         if getattr(cfg, name) < 0:
             raise ConfigError(f"{name} must be >= 0; got {getattr(cfg, name)!r}")
-    _validate_sizes(cfg)
     _validate_ranges(cfg)
+    _validate_sizes(cfg)  # after the ranges: a setting that cannot run at all is named before its memory
     if device_must_exist:
         validate_device(cfg.device)
+        if cfg.obs_type == "pixels":
+            validate_renderer()
     else:
         _check_device_name(cfg.device)
     if not cfg.out.strip():
@@ -440,10 +466,10 @@ def memory_estimate(cfg: TrainConfig) -> dict[str, int]:
     RSD: at most 7 MLPs) each hold hidden_layers·hidden_dim² weights, stored with their gradient and Adam's two
     moments (4 copies of float32).
     """
-    from rsd.envs import ENV_DIMS
+    from rsd.envs import ENV_DIMS, observation_size
 
-    obs, action = ENV_DIMS[cfg.env]
-    width = max(cfg.hidden_dim, obs, action, cfg.skill_dim)
+    obs, action = observation_size(cfg.env, cfg.obs_type, cfg.frame_stack), ENV_DIMS[cfg.env][1]
+    width = max(cfg.hidden_dim, min(obs, PIXEL_FEATURES) if cfg.obs_type == "pixels" else obs, action, cfg.skill_dim)
     buffer = min(cfg.buffer_size, cfg.total_env_steps) * (2 * obs + action + cfg.skill_dim + 3) * 4
     networks = 7 * (cfg.hidden_layers * width * width + 2 * width * (obs + cfg.skill_dim)) * 4 * 4
     return {"buffer_size": buffer, "hidden_dim": networks}
@@ -507,6 +533,16 @@ def _validate_ranges(cfg: TrainConfig) -> None:
                               "skills only); give --set skill_type=continuous or pick another method")
         if cfg.skill_dim < 2:
             raise ConfigError(f"skill_type=discrete needs skill_dim >= 2 (one-hot skills); got {cfg.skill_dim}")
+    if cfg.obs_type == "pixels":
+        if cfg.env not in PIXEL_ENVS:
+            raise ConfigError(f"obs_type=pixels is available on {', '.join(PIXEL_ENVS)} only, not on {cfg.env!r}; "
+                              "use obs_type=state")
+        if cfg.method in ("dads", "lsd"):
+            raise ConfigError(f"obs_type=pixels is not implemented for {cfg.method} (DADS predicts the next "
+                              "observation, LSD would need a spectral-normalised CNN); use metra, rsd or diayn, or "
+                              "obs_type=state")
+        if cfg.frame_stack > 16:
+            raise ConfigError(f"frame_stack must be <= 16; got {cfg.frame_stack}")
     if cfg.method == "rsd" and cfg.trajectories_per_epoch < 2:
         # The generator standardises the regret over the epoch's skills, which needs at least two.
         raise ConfigError(f"trajectories_per_epoch must be >= 2 for rsd; got {cfg.trajectories_per_epoch}")
@@ -525,6 +561,16 @@ def _check_device_name(device: str) -> None:
     head, _, index = device.partition(":")
     if device != "cpu" and (head != "cuda" or (index and not index.isdigit())):
         raise ConfigError(f"device must be cpu, cuda or cuda:N; got {device!r}")
+
+
+def validate_renderer() -> None:
+    """ConfigError unless offscreen rendering works here (pixel observations need it)."""
+    from rsd.envs.kitchen import RendererUnavailable, check_pixel_renderer
+
+    try:
+        check_pixel_renderer()
+    except RendererUnavailable as err:
+        raise ConfigError(f"obs_type=pixels: {err}") from None
 
 
 def validate_device(device: str) -> None:
@@ -653,6 +699,7 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 #: when it differs from it, so a run folder written before the field existed keeps its hash and behaviour.
 LEGACY_VALUES: dict[str, Any] = {
     "bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared", "skill_type": "continuous",
+    "obs_type": "state", "frame_stack": 3,
 }
 
 

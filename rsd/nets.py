@@ -8,6 +8,11 @@ Initialisation and clamps follow the authors' garage modules:
 * φ: relu, xavier-uniform everywhere, an independent std network (init std 1, min std 1e-6), optional
   spectral normalisation of every linear layer (LSD).
 
+Pixel observations (``obs_type=pixels``): every network gets its own copy of METRA's CNN encoder
+(:class:`PixelEncoder`) in front of its MLP, trained with that network's loss, as METRA's ``WithEncoder`` does
+for its policy, each Q and φ (the target Qs are copies, with their encoders). :func:`observation_front` says
+what each network is built with.
+
 Mixed precision: callers wrap forwards in :func:`autocast`; the *output* layers of φ, Q (and DADS's skill
 dynamics) run in fp32 (``fp32_output``) because φ(s′) − φ(s) and TD errors lose their meaning at bf16
 resolution; the policy head runs in bf16 and its outputs are cast to fp32 before any distribution maths.
@@ -30,6 +35,69 @@ LOG_STD_MIN = math.log(1e-6)
 LOG_STD_MAX = 2.0
 
 Init = Callable[[Tensor], object]
+#: Makes the module a network puts in front of its MLP (a new one per call), or None for state observations.
+Front = Callable[[], nn.Module] | None
+
+#: METRA's CNN (its ``garagei/torch/modules/with_encoder.py``): 4 convolutions of kernel 4, stride 2, depths
+#: 48·2^i, ELU, no normalisation, PyTorch's default initialisation.
+CNN_DEPTH = 48
+CNN_KERNELS = (4, 4, 4, 4)
+PIXEL_SIZE = 64
+
+
+def cnn_features(height: int, width: int, depth: int = CNN_DEPTH, kernels: tuple[int, ...] = CNN_KERNELS) -> int:
+    """Features :class:`PixelEncoder` gives a ``height``×``width`` image (1536 for 64×64)."""
+    for k in kernels:
+        height, width = (height - k) // 2 + 1, (width - k) // 2 + 1
+    if height < 1 or width < 1:
+        raise ValueError("the image is too small for the CNN's convolutions")
+    return 2 ** (len(kernels) - 1) * depth * height * width
+
+
+class PixelEncoder(nn.Module):
+    """METRA's pixel encoder: ``x = [pixels (H·W·C, HWC order, 0–255), rest]`` → ``[CNN(pixels / 255), rest]``.
+
+    ``rest`` is whatever follows the pixels in the network's input (the skill, for the policy and the Qs),
+    passed through unchanged, so a network takes the same concatenated input with state or pixel observations.
+    """
+
+    def __init__(self, pixel_shape: tuple[int, int, int]):
+        super().__init__()
+        self.pixel_shape = tuple(int(v) for v in pixel_shape)
+        height, width, channels = self.pixel_shape
+        self.pixel_dim = height * width * channels
+        self.features = cnn_features(height, width)
+        layers: list[nn.Module] = []
+        for i, k in enumerate(CNN_KERNELS):
+            layers += [nn.Conv2d(channels if i == 0 else 2 ** (i - 1) * CNN_DEPTH, 2**i * CNN_DEPTH, k, stride=2),
+                       nn.ELU()]
+        self.convs = nn.Sequential(*layers)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.shape[-1] < self.pixel_dim:
+            raise ValueError(f"a pixel input needs at least {self.pixel_dim} values per row, got {x.shape[-1]}")
+        pixels = x[..., : self.pixel_dim].reshape(-1, *self.pixel_shape).permute(0, 3, 1, 2) / 255.0
+        rep = self.convs(pixels).flatten(1)
+        rest = x[..., self.pixel_dim :]
+        return torch.cat([rep.to(rest.dtype) if rep.dtype != rest.dtype else rep, rest], dim=-1)
+
+
+def observation_front(obs_type: str, obs_dim: int, frame_stack: int = 3) -> tuple[int, Front]:
+    """``(features, front)``: how many values a network's MLP sees per observation, and the factory of the
+    module in front of it (None for state observations, whose MLP sees the observation itself)."""
+    if obs_type == "state":
+        return obs_dim, None
+    if obs_type != "pixels":
+        raise ValueError(f"obs_type must be state or pixels; got {obs_type!r}")
+    shape = (PIXEL_SIZE, PIXEL_SIZE, 3 * frame_stack)
+    if math.prod(shape) != obs_dim:
+        raise ValueError(f"pixel observations of {frame_stack} stacked 64×64 RGB frames have {math.prod(shape)} "
+                         f"values, not {obs_dim}")
+    return cnn_features(PIXEL_SIZE, PIXEL_SIZE), lambda: PixelEncoder(shape)
+
+
+def _make_front(front: Front) -> nn.Module | None:
+    return front() if front is not None else None
 
 
 def autocast(precision: str, device: torch.device | str) -> AbstractContextManager[object]:
@@ -204,9 +272,10 @@ def policy_tanh(x: Tensor) -> Tensor:
 class TanhGaussianPolicy(nn.Module):
     """π(a | [s, z]): shared tanh trunk, mean and log-std heads (one fused linear), TanhNormal output."""
 
-    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int):
+    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int, front: Front = None):
         super().__init__()
         self.action_dim = action_dim
+        self.front = _make_front(front)
         self.net = MLP(
             in_dim,
             2 * action_dim,
@@ -227,7 +296,7 @@ class TanhGaussianPolicy(nn.Module):
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(mean, clamped log-std) of the pre-tanh Gaussian, fp32."""
-        out = _at_least_fp32(self.net(x))
+        out = _at_least_fp32(self.net(x if self.front is None else self.front(x)))
         mean, log_std = out.split(self.action_dim, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
@@ -246,7 +315,7 @@ class TanhGaussianPolicy(nn.Module):
 class TwinQ(nn.Module):
     """Q1, Q2 ([s, z, a]) → scalar each; relu, xavier-normal weights."""
 
-    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int):
+    def __init__(self, in_dim: int, action_dim: int, hidden_dim: int, hidden_layers: int, front: Front = None):
         super().__init__()
 
         def make() -> MLP:
@@ -262,10 +331,18 @@ class TwinQ(nn.Module):
 
         self.q1 = make()
         self.q2 = make()
+        # One encoder per Q (METRA wraps qf1 and qf2 separately).
+        self.front1 = _make_front(front)
+        self.front2 = _make_front(front)
 
     def forward(self, x: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
-        xa = torch.cat([x, action.to(x.dtype)], dim=-1)
-        return self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+        if self.front1 is None or self.front2 is None:
+            xa = torch.cat([x, action.to(x.dtype)], dim=-1)
+            return self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+        x1, x2 = self.front1(x), self.front2(x)
+        q1 = self.q1(torch.cat([x1, action.to(x1.dtype)], dim=-1))
+        q2 = self.q2(torch.cat([x2, action.to(x2.dtype)], dim=-1))
+        return q1.squeeze(-1), q2.squeeze(-1)
 
 
 class Encoder(nn.Module):
@@ -277,9 +354,12 @@ class Encoder(nn.Module):
     MIN_LOG_STD = math.log(1e-6)
 
     def __init__(
-        self, obs_dim: int, out_dim: int, hidden_dim: int, hidden_layers: int, spectral_norm: bool = False
+        self, obs_dim: int, out_dim: int, hidden_dim: int, hidden_layers: int, spectral_norm: bool = False,
+        front: Front = None,
     ):
         super().__init__()
+        #: the pixel encoder φ's mean and std networks share (METRA wraps its trajectory encoder once)
+        self.front = _make_front(front)
 
         def make() -> MLP:
             return MLP(
@@ -296,19 +376,29 @@ class Encoder(nn.Module):
         self.mean_net = make()
         self.std_net = make()  # outputs log σ; output bias 0 = log(init_std 1)
 
+    def _features(self, obs: Tensor) -> Tensor:
+        return obs if self.front is None else self.front(obs)
+
     def mean(self, obs: Tensor) -> Tensor:
         """φ(s), fp32 (the output layer runs outside autocast)."""
-        return self.mean_net(obs)
+        return self.mean_net(self._features(obs))
 
     def mean_pair(
         self, obs: Tensor, next_obs: Tensor, extra: Tensor | None = None, paired: bool = True
     ) -> tuple[Tensor, ...]:
-        """(φ(s), φ(s′)[, φ(extra)]) with an accurate φ(s′) − φ(s) under bf16 (:meth:`MLP.paired_forward`)."""
+        """(φ(s), φ(s′)[, φ(extra)]) with an accurate φ(s′) − φ(s) under bf16 (:meth:`MLP.paired_forward`;
+        behind a pixel encoder, the pairing starts at the encoder's features)."""
+        if self.front is not None:
+            rows = [obs, next_obs] if extra is None else [obs, next_obs, extra]
+            feats = self.front(torch.cat(rows, dim=0)).split([r.shape[0] for r in rows], dim=0)
+            obs, next_obs = feats[0], feats[1]
+            extra = feats[2] if extra is not None else None
         return self.mean_net.paired_forward(obs, next_obs, extra, paired)
 
     def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """(mean, log σ) with log σ ≥ log 1e-6, fp32."""
-        return self.mean_net(obs), self.std_net(obs).clamp(min=self.MIN_LOG_STD)
+        features = self._features(obs)
+        return self.mean_net(features), self.std_net(features).clamp(min=self.MIN_LOG_STD)
 
     def set_power_iterations(self, n: int) -> None:
         for module in self.modules():

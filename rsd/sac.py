@@ -20,7 +20,7 @@ from torch import Tensor, nn
 from rsd.batch import Batch
 from rsd.config import resolved
 from rsd.dists import tanh_normal_log_prob
-from rsd.nets import TanhGaussianPolicy, TwinQ, autocast
+from rsd.nets import TanhGaussianPolicy, TwinQ, autocast, observation_front
 from rsd.optim import adam, finalize_metrics, gradient_step
 
 
@@ -86,9 +86,11 @@ class SAC:
     def __init__(self, cfg: Any, obs_dim: int, skill_dim: int, action_dim: int, device: torch.device | str):
         self.cfg = cfg
         self.device = torch.device(device)
-        in_dim = obs_dim + skill_dim
-        self.policy = TanhGaussianPolicy(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers).to(self.device)
-        self.q = TwinQ(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers).to(self.device)
+        # Pixel observations: the policy and each Q have their own CNN in front (rsd.nets.observation_front).
+        features, front = observation_front(cfg.obs_type, obs_dim, cfg.frame_stack)
+        in_dim = features + skill_dim
+        self.policy = TanhGaussianPolicy(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers, front).to(self.device)
+        self.q = TwinQ(in_dim, action_dim, cfg.hidden_dim, cfg.hidden_layers, front).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.alpha_init), device=self.device))
         self.target_entropy = -action_dim / 2.0 * cfg.target_entropy_coef

@@ -23,6 +23,7 @@ DESIGN_FIELDS = {
     "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
     "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0), "skill_type": (str, "continuous"),
+    "obs_type": (str, "state"), "frame_stack": (int, 3),
     "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 0.0),
     "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
     "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, -1.0), "dual_lambda_init": (float, 0.0),
@@ -122,7 +123,21 @@ def test_every_preset_method_env_validates():
             for env in C.ENV_NAMES:
                 if (method, env) == ("dads", "kitchen"):  # discrete skills by default there; DADS has none
                     continue
-                C.validate(C.make_config(preset, method, env))
+                cfg = C.make_config(preset, method, env)
+                if cfg.obs_type == "pixels" and method == "lsd":  # the authors' and paper's kitchen: pixels
+                    with pytest.raises(ConfigError, match="not implemented for lsd"):
+                        C.validate(cfg)
+                    continue
+                need = C.memory_estimate(C.resolve(cfg))["buffer_size"]
+                memory = C.physical_memory()
+                if memory is not None and need > memory:
+                    # 1e5 pixel transitions as float32 (27.5 GiB) fit a GPU machine, not every laptop: the
+                    # refusal must say so rather than fail later.
+                    assert cfg.obs_type == "pixels", (preset, method, env)
+                    with pytest.raises(ConfigError, match="more than this machine's memory"):
+                        C.validate(cfg)
+                    continue
+                C.validate(cfg)
 
 
 @pytest.mark.parametrize(
@@ -144,6 +159,12 @@ def test_every_preset_method_env_validates():
         ({"skill_type": "onehot"}, "skill_type must be one of continuous, discrete"),
         ({"skill_type": "discrete", "method": "dads"}, "not defined for dads"),
         ({"skill_type": "discrete", "skill_dim": 1}, "needs skill_dim >= 2"),
+        ({"obs_type": "rgb"}, "obs_type must be one of state, pixels"),
+        ({"obs_type": "pixels"}, "available on kitchen only"),
+        ({"obs_type": "pixels", "env": "kitchen", "method": "lsd"}, "not implemented for lsd"),
+        ({"obs_type": "pixels", "env": "kitchen", "method": "dads", "skill_type": "continuous"},
+         "not implemented for dads"),
+        ({"frame_stack": 0}, "frame_stack must be > 0"),
         ({"seed": -1}, "seed must be >= 0"),
         ({"eval_every": -1}, "eval_every must be >= 0"),
         ({"gamma": 1.0}, r"gamma must be in \[0, 1\)"),
@@ -361,3 +382,28 @@ def test_the_kitchen_takes_metras_kitchen_recipe_under_every_preset():
     assert C.make_config("cpu", "rsd", "pointmaze-large").max_path_length == 300
     with pytest.raises(ConfigError, match="not defined for dads"):
         C.validate(C.resolve(C.make_config("cpu", "dads", "kitchen")))
+
+
+def test_the_kitchen_sees_pixels_under_the_authors_and_paper_presets_and_the_state_under_cpu():
+    assert C.make_config("authors", "metra", "kitchen").obs_type == "pixels"
+    assert C.make_config("paper", "rsd", "kitchen").obs_type == "pixels"
+    assert C.make_config("cpu", "rsd", "kitchen").obs_type == "state"
+    assert C.make_config("paper", "rsd", "pointmaze-large").obs_type == "state"
+    assert C.make_config("paper", "rsd", "kitchen", obs_type="state").obs_type == "state"
+
+
+def test_the_config_copies_of_the_env_lists_match_the_envs():
+    import rsd.envs as E
+    from rsd.nets import cnn_features
+
+    assert C.PIXEL_ENVS == E.PIXEL_ENVS and C.OBS_TYPES == E.OBS_TYPES
+    assert C.PIXEL_FEATURES == cnn_features(64, 64) == 1536
+
+
+def test_a_config_written_before_obs_type_existed_reads_as_state_and_keeps_its_hash():
+    cfg = C.resolve(C.make_config("cpu", "rsd", "kitchen"))
+    data = C.to_dict(cfg)
+    old = {k: v for k, v in data.items() if k not in ("obs_type", "frame_stack")}
+    assert C.from_dict(old).obs_type == "state"
+    assert C.config_hash(C.from_dict(old)) == C.config_hash(cfg)
+    assert C.config_hash(dataclasses.replace(cfg, obs_type="pixels")) != C.config_hash(cfg)

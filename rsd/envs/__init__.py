@@ -7,6 +7,7 @@ pointmaze-large    rsd/PointMazeLarge-v0      4     2     D4RL maze2d-large-v1
 antmaze-medium     rsd/AntMazeMedium-v0       29    8     D4RL antmaze-medium-diverse-v0 (D4RL ant)
 antmaze-large      rsd/AntMazeLarge-v0        29    8     D4RL antmaze-large-diverse-v0 (D4RL ant)
 ant                rsd/Ant-v0                 29    8     open-floor Ant of LSD / METRA
+kitchen            rsd/Kitchen-v0             39    9     D4RL's Franka kitchen; pixels: 64·64·9 uint8
 =================  =========================  ====  ====  ===========================================
 
 Every env is a continuing task (reward 0, never terminates), truncated after ``max_episode_steps``
@@ -54,6 +55,26 @@ ENV_DIMS: dict[str, tuple[int, int]] = {
 }
 
 
+#: The envs that also render pixel observations (``obs_type="pixels"``).
+PIXEL_ENVS: tuple[str, ...] = ("kitchen",)
+OBS_TYPES: tuple[str, ...] = ("state", "pixels")  # rsd.config.OBS_TYPES, without importing the config
+
+
+def observation_size(name: str, obs_type: str = "state", frame_stack: int = 3) -> int:
+    """Values in one observation of env ``name`` with ``obs_type`` (the first number of :data:`ENV_DIMS` for
+    state observations; 64·64·3·``frame_stack`` for the kitchen's pixels), known without building the env."""
+    check_name(name)
+    if obs_type == "state":
+        return ENV_DIMS[name][0]
+    if obs_type != "pixels":
+        raise ValueError(f"obs_type must be one of {', '.join(OBS_TYPES)}; got {obs_type!r}")
+    if name not in PIXEL_ENVS:
+        raise ValueError(f"obs_type=pixels is available on {', '.join(PIXEL_ENVS)} only, not on {name!r}")
+    from rsd.envs.kitchen import obs_size
+
+    return obs_size("pixels", frame_stack)
+
+
 def gym_id(name: str) -> str:
     """The Gymnasium id of env ``name`` (e.g. ``antmaze-large`` → ``rsd/AntMazeLarge-v0``)."""
     return _REGISTRY[check_name(name)][0]
@@ -75,22 +96,31 @@ def register_envs() -> None:
 
 
 def make_env(name: str, seed: int | None = None, max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS,
-             render_mode: str | None = None, **render_size: int) -> gymnasium.Env[Any, Any]:
+             render_mode: str | None = None, obs_type: str = "state", frame_stack: int = 3,
+             **render_size: int) -> gymnasium.Env[Any, Any]:
     """Build env ``name`` (one of :data:`ENV_NAMES`), truncated after ``max_episode_steps`` steps.
 
     ``seed`` seeds the env's reset noise; later ``reset()`` calls continue that stream. The result is the
     usual ``gymnasium.make`` stack; ``env.unwrapped`` is the :class:`D4RLFrameEnv`. ``render_mode`` is
     ``"rgb_array"`` (frames from ``env.render()``; ``width=`` / ``height=`` in pixels, default 480) or
-    ``"human"`` (a window; needs a display).
+    ``"human"`` (a window; needs a display). ``obs_type="pixels"`` (the kitchen only) gives METRA's stacked
+    64×64 frames (``frame_stack`` of them) as observations instead of the state.
     """
     gid = gym_id(name)
+    observation_size(name, obs_type, frame_stack)  # a clear error for an unknown type or an env without pixels
+    env_kwargs: dict[str, Any] = {}
+    if obs_type != "state":
+        from rsd.envs.kitchen import check_obs_type
+
+        check_obs_type(obs_type, frame_stack)
+        env_kwargs = {"obs_type": obs_type, "frame_stack": frame_stack}
     if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
     unknown = set(render_size) - {"width", "height"}
     if unknown:
         raise TypeError(f"make_env got unexpected keyword arguments {sorted(unknown)}")
     return gymnasium.make(gid, max_episode_steps=max_episode_steps, seed=seed, render_mode=render_mode,
-                          **render_size)
+                          **render_size, **env_kwargs)
 
 
 register_envs()
@@ -99,6 +129,8 @@ __all__ = [
     "DEFAULT_MAX_EPISODE_STEPS",
     "ENV_DIMS",
     "ENV_NAMES",
+    "OBS_TYPES",
+    "PIXEL_ENVS",
     "D4RLFrameEnv",
     "MazeGeometry",
     "antmaze_to_pointmaze",
@@ -107,6 +139,7 @@ __all__ = [
     "gym_id",
     "make_env",
     "maze_geometry",
+    "observation_size",
     "pointmaze_to_antmaze",
     "register_envs",
     "zero_shot_goals",

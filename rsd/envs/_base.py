@@ -37,6 +37,20 @@ def available_render_modes() -> list[str]:
     return [m for m in RENDER_MODES if m != "human" or has_display()]
 
 
+def load_triton_before_gl() -> None:
+    """Import torch's Triton probe before the first offscreen GL context of the process.
+
+    Mesa's software GL (EGL on a machine without a GPU) and Triton each load their own LLVM, and Triton loaded
+    second crashes the process (a segmentation fault in the first ``torch.optim.Adam`` made after a kitchen
+    frame was rendered: the optimiser imports ``torch._dynamo``, which imports Triton). In the other order both
+    work, so every renderer of this package is made after this call. Without torch (or Triton) it does nothing.
+    """
+    try:
+        import torch._dynamo  # noqa: F401
+    except Exception:  # torch is optional for the envs; any import problem is torch's to report later
+        pass
+
+
 def import_gymnasium_robotics_quietly() -> None:
     """Import gymnasium_robotics without the release notice it prints on stderr at import time.
 
@@ -168,6 +182,7 @@ class D4RLFrameEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.render_mode == "human":
             return self._render_human()
         if self._renderer is None:
+            load_triton_before_gl()
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
         self._renderer.update_scene(self.data, camera=self._camera())
         return self._renderer.render()

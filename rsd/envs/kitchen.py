@@ -11,11 +11,19 @@ D4RL's initial state. Two things differ, both on purpose:
 * No observation noise by default (``robot_noise_ratio=0``; Gymnasium-Robotics and D4RL add 1 % uniform
   noise to the robot's joints, and the next control target is computed from that noisy reading).
 
-Observation (39, float32): robot joint positions (9), robot joint velocities (9), the objects' joint positions
-(21: burner knobs, light switch, slide and hinge cabinets, microwave, the kettle's free joint) — all of D4RL's
-``qpos`` and the robot's ``qvel``. ``info["xy"]`` is the first two arm joints, the coordinates METRA's kitchen
-plots its trajectories in; CoverCoords means nothing here, the score is the tasks completed
-(:data:`TASKS`, :func:`task_success`).
+Observations, by ``obs_type``:
+
+* ``"state"`` (39, float32): robot joint positions (9), robot joint velocities (9), the objects' joint positions
+  (21: burner knobs, light switch, slide and hinge cabinets, microwave, the kettle's free joint) — all of D4RL's
+  ``qpos`` and the robot's ``qvel``.
+* ``"pixels"`` (64·64·3·``frame_stack``, uint8): METRA's kitchen observation — a 64×64 RGB frame from LEXA's
+  kitchen camera, the last ``frame_stack`` frames stacked on the channel axis (oldest first; a reset repeats
+  its frame), flattened in height, width, channel order (:data:`PIXEL_SIZE`, :func:`pixel_shape`).
+
+``info["xy"]`` is the first two arm joints, the coordinates METRA's kitchen plots its trajectories in;
+``info["state"]`` the 39 state values whatever ``obs_type`` is; ``info["tasks"]`` which of :data:`TASKS` the
+current state achieves. CoverCoords means nothing here, the score is the tasks completed (:data:`TASKS`,
+:func:`task_success`, :attr:`KitchenEnv.tasks_done`).
 """
 
 from __future__ import annotations
@@ -24,9 +32,10 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly
+from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, load_triton_before_gl
 
 #: D4RL's initial kitchen state (Gymnasium-Robotics' ``KitchenEnv`` sets the same ``init_qpos``).
 INIT_QPOS = np.array([
@@ -39,6 +48,73 @@ INIT_QPOS = np.array([
 ROBOT_JOINTS = 9
 OBS_DIM = 2 * ROBOT_JOINTS + (len(INIT_QPOS) - ROBOT_JOINTS)  # 39
 ACTION_DIM = 9
+OBS_TYPES: tuple[str, ...] = ("state", "pixels")
+#: Side of a pixel observation's frames (METRA's kitchen renders 64×64).
+PIXEL_SIZE = 64
+DEFAULT_FRAME_STACK = 3
+#: LEXA's kitchen camera (the one METRA's pixel observations come from).
+PIXEL_CAMERA = {"distance": 1.86, "lookat": (-0.3, 0.5, 2.0), "azimuth": 90.0, "elevation": -60.0}
+
+
+def pixel_shape(frame_stack: int = DEFAULT_FRAME_STACK) -> tuple[int, int, int]:
+    """(height, width, channels) of a pixel observation with ``frame_stack`` frames."""
+    return (PIXEL_SIZE, PIXEL_SIZE, 3 * frame_stack)
+
+
+def obs_size(obs_type: str, frame_stack: int = DEFAULT_FRAME_STACK) -> int:
+    """Values in one observation of ``obs_type`` (39 for state, 64·64·3·frame_stack for pixels)."""
+    check_obs_type(obs_type, frame_stack)
+    return OBS_DIM if obs_type == "state" else int(np.prod(pixel_shape(frame_stack)))
+
+
+def check_obs_type(obs_type: str, frame_stack: int) -> None:
+    if obs_type not in OBS_TYPES:
+        raise ValueError(f"obs_type must be one of {', '.join(OBS_TYPES)}; got {obs_type!r}")
+    if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or not 1 <= frame_stack <= 16:
+        raise ValueError(f"frame_stack must be an int in [1, 16]; got {frame_stack!r}")
+
+
+class RendererUnavailable(RuntimeError):
+    """Offscreen rendering does not work on this machine (pixel observations need it)."""
+
+
+def make_pixel_renderer(model: mujoco.MjModel, size: int = PIXEL_SIZE) -> mujoco.Renderer:
+    """A ``size``×``size`` offscreen renderer without shadow maps or multisampling, or
+    :class:`RendererUnavailable` saying how to get one.
+
+    Why without: with Mesa's software EGL (no GPU) the kitchen model's 4096² shadow maps of 4 lights and 8×
+    multisampling made one 64×64 frame take ~790 ms; without both it takes ~50 ms (measured with two training
+    runs on the machine's two cores). The model's own settings are restored after the renderer is made, so
+    ``render()`` (videos) keeps them."""
+    load_triton_before_gl()
+    shadow, samples = model.vis.quality.shadowsize, model.vis.quality.offsamples
+    model.vis.quality.shadowsize, model.vis.quality.offsamples = 0, 0
+    try:
+        return mujoco.Renderer(model, size, size)
+    except Exception as err:  # MuJoCo raises different types per GL backend (FatalError, RuntimeError, …)
+        import os
+
+        backend = os.environ.get("MUJOCO_GL", "(unset)")
+        raise RendererUnavailable(
+            f"pixel observations need offscreen rendering, which failed with MUJOCO_GL={backend}: {err}. On a "
+            "machine without a display, install EGL with Mesa (Debian: libegl1 libgl1-mesa-dri; `make setup` does "
+            "it) and leave MUJOCO_GL unset or set it to egl, or use obs_type=state"
+        ) from err
+    finally:
+        model.vis.quality.shadowsize, model.vis.quality.offsamples = shadow, samples
+
+
+def check_pixel_renderer() -> None:
+    """Raise :class:`RendererUnavailable` unless a 64×64 offscreen frame can be rendered here (a tiny model)."""
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+    renderer = make_pixel_renderer(model)
+    try:
+        renderer.update_scene(mujoco.MjData(model))
+        renderer.render()
+    except Exception as err:
+        raise RendererUnavailable(f"offscreen rendering failed: {err}") from err
+    finally:
+        renderer.close()
 
 #: The seven tasks, in the order of the evaluation columns. The first six are METRA's kitchen score
 #: (its ``envs/lexa/mykitchen.py``, ``calc_eval_metrics``: bottom burner, light switch, slide cabinet, hinge
@@ -83,14 +159,24 @@ def task_success(obs: NDArray[Any]) -> NDArray[np.bool_]:
 
 
 class KitchenEnv(D4RLFrameEnv):
-    """The Franka kitchen with state observations; stepped through its own Gymnasium env only (no batch kernel:
-    the next control target depends on the current joint positions)."""
+    """The Franka kitchen with state or pixel observations; stepped through its own Gymnasium env only (no batch
+    kernel: the next control target depends on the current joint positions).
+
+    :attr:`tasks_done` records which tasks some state since the last reset achieved (the evaluation's score)."""
 
     name = "kitchen"
     batch_kernel = False
 
     def __init__(self, seed: int | None = None, render_mode: str | None = None, width: int = 480,
-                 height: int = 480, robot_noise_ratio: float = 0.0) -> None:
+                 height: int = 480, robot_noise_ratio: float = 0.0, obs_type: str = "state",
+                 frame_stack: int = DEFAULT_FRAME_STACK) -> None:
+        check_obs_type(obs_type, frame_stack)
+        self.obs_type = obs_type
+        self.frame_stack = frame_stack
+        self._pixel_renderer: Any = None
+        self._frames: list[NDArray[np.uint8]] = []
+        #: bool [7]: the tasks (:data:`TASKS`) some state since the last reset achieved.
+        self.tasks_done = np.zeros(len(TASKS), dtype=bool)
         import_gymnasium_robotics_quietly()
         from gymnasium_robotics.envs.franka_kitchen.franka_env import FrankaRobot
 
@@ -113,6 +199,9 @@ class KitchenEnv(D4RLFrameEnv):
             raise RuntimeError(f"the kitchen model has {self.robot.model.nq} qpos values, expected {len(INIT_QPOS)}")
         super().__init__(self.robot, obs_dim=OBS_DIM, action_dim=ACTION_DIM, xy_offset=np.zeros(2), seed=seed,
                          render_mode=render_mode, width=width, height=height)
+        if obs_type == "pixels":
+            self._pixel_renderer = make_pixel_renderer(self.model)
+            self.observation_space = spaces.Box(0, 255, shape=(obs_size(obs_type, frame_stack),), dtype=np.uint8)
 
     def controls(self, actions: FloatArray) -> FloatArray:
         return np.clip(actions, -1.0, 1.0)
@@ -127,6 +216,8 @@ class KitchenEnv(D4RLFrameEnv):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        self._frames = []
+        self.tasks_done = np.zeros(len(TASKS), dtype=bool)
         result = super().reset(seed=seed, options=options)
         self.robot._np_random = self.np_random  # the robot's observation noise (if any) from this env's stream
         self.robot._get_obs()  # the control target of the first step starts from the reset pose
@@ -134,6 +225,38 @@ class KitchenEnv(D4RLFrameEnv):
 
     def _advance(self, ctrl: FloatArray) -> None:
         self.robot.step(ctrl)
+
+    def _observation(self) -> NDArray[Any]:
+        state = self.observe(self.data.qpos, self.data.qvel)
+        self.tasks_done |= task_success(state)
+        if self.obs_type == "state":
+            return state
+        frame = self._pixel_frame()
+        if not self._frames:  # a reset: the stack starts as copies of the first frame (METRA's frame stack)
+            self._frames = [frame] * self.frame_stack
+        else:
+            self._frames = [*self._frames[1:], frame]
+        return np.concatenate(self._frames, axis=-1).reshape(-1)
+
+    def _pixel_frame(self) -> NDArray[np.uint8]:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.distance, cam.azimuth = PIXEL_CAMERA["distance"], PIXEL_CAMERA["azimuth"]
+        cam.elevation = PIXEL_CAMERA["elevation"]
+        cam.lookat[:] = PIXEL_CAMERA["lookat"]
+        self._pixel_renderer.update_scene(self.data, camera=cam)
+        frame: NDArray[np.uint8] = self._pixel_renderer.render()
+        return frame
+
+    def _info(self) -> dict[str, Any]:
+        state = self.observe(self.data.qpos, self.data.qvel)
+        return {"xy": self.xy(self.data.qpos), "state": state, "tasks": task_success(state)}
+
+    def close(self) -> None:
+        if self._pixel_renderer is not None:
+            self._pixel_renderer.close()
+            self._pixel_renderer = None
+        super().close()
 
     def _camera(self) -> mujoco.MjvCamera:
         cam = mujoco.MjvCamera()

@@ -4,7 +4,8 @@ tasks at least one evaluation trajectory completes, as METRA's kitchen scores it
 Skills: every one-hot skill once for discrete skills (METRA's kitchen evaluation rolls out each skill);
 ``CONTINUOUS_TRAJECTORIES`` skills from the method's prior otherwise. Deterministic actions, as METRA's
 evaluation of option trajectories. A task counts when any step of any trajectory passes its test
-(:func:`rsd.envs.kitchen.task_success`). ``tasks`` is METRA's score over its six tasks; ``tasks_all`` adds
+(:func:`rsd.envs.kitchen.task_success`; each env records it in ``tasks_done`` from its state, so the score is
+the same with state or pixel observations). ``tasks`` is METRA's score over its six tasks; ``tasks_all`` adds
 the top burner, the seventh task Gymnasium-Robotics defines.
 """
 
@@ -16,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd.envs.kitchen import METRA_TASKS, TASKS, task_success
-from rsd.evaluation.cover import Rollouts, rollout
+from rsd.envs.kitchen import METRA_TASKS, TASKS
+from rsd.evaluation.cover import Rollouts, pad_rows
 from rsd.training.collect import Collector, Policy
 
 #: Trajectories of a kitchen evaluation with continuous skills (METRA's num_random_trajectories).
@@ -59,8 +60,23 @@ def evaluation_skills(skill_dim: int, discrete: bool, prior: Callable[[int, np.r
 
 
 def kitchen_tasks(collector: Collector, policy: Policy, skills: NDArray[np.float32]) -> KitchenResult:
-    """Roll out one trajectory per skill (deterministic actions) and test every step for every task."""
+    """Roll out one trajectory per skill (deterministic actions) and test every step for every task.
+
+    As :func:`rsd.evaluation.cover.rollout`, in batches of ``collector.num_envs``; after each batch the envs'
+    ``tasks_done`` (every state since the reset, tested) are read before the next batch resets them."""
     if collector.env_name != "kitchen":
         raise ValueError(f"tasks completed are defined on the kitchen, not on {collector.env_name!r}")
-    rollouts = rollout(collector, policy, skills, deterministic=True)
-    return KitchenResult(rollouts=rollouts, done=task_success(rollouts.obs).any(axis=1))
+    skills = np.asarray(skills, dtype=np.float32)
+    if skills.ndim != 2 or skills.shape[0] == 0:
+        raise ValueError(f"skills must have shape [N >= 1, d], got {skills.shape}")
+    b = collector.num_envs
+    obs, xy, done = [], [], []
+    for start in range(0, len(skills), b):
+        chunk = skills[start : start + b]
+        take = len(chunk)
+        paths = collector.collect(policy, pad_rows(chunk, b), deterministic=True)
+        obs.append(np.concatenate([paths.obs, paths.next_obs[:, -1:]], axis=1)[:take])
+        xy.append(paths.xy[:take])
+        done.append(np.stack([env.unwrapped.tasks_done.copy() for env in collector.envs])[:take])
+    rollouts = Rollouts(skills=skills, obs=np.concatenate(obs), xy=np.concatenate(xy))
+    return KitchenResult(rollouts=rollouts, done=np.concatenate(done))

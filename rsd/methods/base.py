@@ -24,7 +24,7 @@ from torch import Tensor, nn
 
 from rsd.batch import Batch
 from rsd.config import resolved
-from rsd.nets import autocast
+from rsd.nets import autocast, observation_front
 
 
 def unit_vector_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
@@ -65,6 +65,8 @@ class Method(abc.ABC):
         self.discrete = cfg.skill_type == "discrete"
         self.modules: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
+        #: what φ's MLP sees per observation, and the pixel encoder in front of it (None: the state itself)
+        self.obs_features, self.obs_front = observation_front(cfg.obs_type, obs_dim, cfg.frame_stack)
 
     #: Whether the method's φ goes through :meth:`rsd.nets.Encoder.mean_pair` (RSD, METRA; not LSD, whose
     #: spectral-norm layers take the plain forward), so that `bf16_paired_phi` applies to it.

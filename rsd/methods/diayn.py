@@ -26,7 +26,7 @@ class DIAYN(Method):
     def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
         super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
         self.encoder: Encoder = self._register(
-            "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
+            "encoder", Encoder(self.obs_features, skill_dim, cfg.hidden_dim, cfg.hidden_layers, front=self.obs_front)
         )
         self.phi_params = list(self.encoder.parameters())
         self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))

@@ -41,7 +41,8 @@ class METRA(Method):
         super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
         self.encoder: Encoder = self._register(
             "encoder",
-            Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers, spectral_norm=self.spectral_norm),
+            Encoder(self.obs_features, skill_dim, cfg.hidden_dim, cfg.hidden_layers, spectral_norm=self.spectral_norm,
+                    front=self.obs_front),
         )
         self.phi_params = list(self.encoder.parameters())
         self.optimizers["phi"] = adam(self.phi_params, resolved(cfg, "lr_phi"))

@@ -68,7 +68,7 @@ class RSD(Method):
     def __init__(self, cfg: Any, obs_dim: int, action_dim: int, skill_dim: int, device: torch.device | str):
         super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
         self.encoder: Encoder = self._register(
-            "encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers)
+            "encoder", Encoder(self.obs_features, skill_dim, cfg.hidden_dim, cfg.hidden_layers, front=self.obs_front)
         )
         self.dual: Scalar = self._register("dual", Scalar(float(resolved(cfg, "dual_lambda_init"))))
         # Only the mean network is trained; the std net never gets a gradient (docs/reference.md §2).

@@ -194,11 +194,12 @@ class _GymStepper:
 
     def start(self) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         first = [env.reset() for env in self.envs]
-        return np.stack([o for o, _ in first]), np.stack([i["xy"] for _, i in first])
+        # float32 whatever the env's dtype (the kitchen's pixels are uint8): what the policy and buffer take.
+        return np.stack([o for o, _ in first]).astype(np.float32), np.stack([i["xy"] for _, i in first])
 
     def step(self, actions: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         results = [env.step(a) for env, a in zip(self.envs, actions)]
-        return np.stack([r[0] for r in results]), np.stack([r[4]["xy"] for r in results])
+        return np.stack([r[0] for r in results]).astype(np.float32), np.stack([r[4]["xy"] for r in results])
 
     def finish(self) -> None:
         pass
@@ -287,11 +288,13 @@ class Collector:
     def make(cls, env_name: str, num_envs: int, *, seed: int = 0,
              max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS, backend: Backend = "auto",
              threads: int | None = None, device: torch.device | str = "cpu",
-             policy_threads: int | None = 1) -> Collector:
-        """``num_envs`` envs ``env_name``, seeded with independent streams spawned from ``seed``."""
+             policy_threads: int | None = 1, obs_type: str = "state", frame_stack: int = 3) -> Collector:
+        """``num_envs`` envs ``env_name``, seeded with independent streams spawned from ``seed``
+        (``obs_type`` / ``frame_stack``: as :func:`rsd.envs.make_env`)."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        envs = [make_env(env_name, seed=s, max_episode_steps=max_episode_steps) for s in _seeds(seed, num_envs)]
+        envs = [make_env(env_name, seed=s, max_episode_steps=max_episode_steps, obs_type=obs_type,
+                         frame_stack=frame_stack) for s in _seeds(seed, num_envs)]
         return cls(envs, max_episode_steps=max_episode_steps, backend=backend, threads=threads, device=device,
                    policy_threads=policy_threads)
 

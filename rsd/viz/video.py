@@ -82,7 +82,8 @@ def record_skills(agent: Any, out: str | os.PathLike[str], *, skills: int = 9, s
     else:
         z = agent.sample_skills(skills, seed=seed)
     envs = [make_env(agent.config.env, seed=seed + i, max_episode_steps=steps, render_mode="rgb_array",
-                     width=size, height=size) for i in range(skills)]
+                     width=size, height=size, obs_type=agent.config.obs_type, frame_stack=agent.config.frame_stack)
+            for i in range(skills)]
     columns = math.ceil(math.sqrt(skills))
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp{out.suffix}")
     try:
