@@ -430,8 +430,9 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     for name in _NON_NEGATIVE_INTS + _NON_NEGATIVE_FLOATS:
         if getattr(cfg, name) < 0:
             raise ConfigError(f"{name} must be >= 0; got {getattr(cfg, name)!r}")
+    _validate_observations(cfg)  # before the sizes: a setting that cannot run at all is named before its memory
+    _validate_sizes(cfg)
     _validate_ranges(cfg)
-    _validate_sizes(cfg)  # after the ranges: a setting that cannot run at all is named before its memory
     if device_must_exist:
         validate_device(cfg.device)
         if cfg.obs_type == "pixels":
@@ -494,6 +495,20 @@ def _validate_sizes(cfg: TrainConfig) -> None:
                               f"this machine's memory ({_human_bytes(memory)})")
 
 
+def _validate_observations(cfg: TrainConfig) -> None:
+    if cfg.obs_type != "pixels":
+        return
+    if cfg.env not in PIXEL_ENVS:
+        raise ConfigError(f"obs_type=pixels is available on {', '.join(PIXEL_ENVS)} only, not on {cfg.env!r}; "
+                          "use obs_type=state")
+    if cfg.method in ("dads", "lsd"):
+        raise ConfigError(f"obs_type=pixels is not implemented for {cfg.method} (DADS predicts the next "
+                          "observation, LSD would need a spectral-normalised CNN); use metra, rsd or diayn, or "
+                          "obs_type=state")
+    if cfg.frame_stack > 16:
+        raise ConfigError(f"frame_stack must be <= 16; got {cfg.frame_stack}")
+
+
 def _validate_types(cfg: TrainConfig) -> None:
     for name in FIELD_NAMES:
         _check_type(name, getattr(cfg, name))
@@ -533,16 +548,6 @@ def _validate_ranges(cfg: TrainConfig) -> None:
                               "skills only); give --set skill_type=continuous or pick another method")
         if cfg.skill_dim < 2:
             raise ConfigError(f"skill_type=discrete needs skill_dim >= 2 (one-hot skills); got {cfg.skill_dim}")
-    if cfg.obs_type == "pixels":
-        if cfg.env not in PIXEL_ENVS:
-            raise ConfigError(f"obs_type=pixels is available on {', '.join(PIXEL_ENVS)} only, not on {cfg.env!r}; "
-                              "use obs_type=state")
-        if cfg.method in ("dads", "lsd"):
-            raise ConfigError(f"obs_type=pixels is not implemented for {cfg.method} (DADS predicts the next "
-                              "observation, LSD would need a spectral-normalised CNN); use metra, rsd or diayn, or "
-                              "obs_type=state")
-        if cfg.frame_stack > 16:
-            raise ConfigError(f"frame_stack must be <= 16; got {cfg.frame_stack}")
     if cfg.method == "rsd" and cfg.trajectories_per_epoch < 2:
         # The generator standardises the regret over the epoch's skills, which needs at least two.
         raise ConfigError(f"trajectories_per_epoch must be >= 2 for rsd; got {cfg.trajectories_per_epoch}")

@@ -16,9 +16,16 @@ from gymnasium.utils.env_checker import check_env
 
 from rsd import cli, train
 from rsd.config import ConfigError, make_config, validate
-from rsd.envs import make_env, observation_size
 from rsd.envs import kitchen as K
-from rsd.nets import Encoder, PixelEncoder, TanhGaussianPolicy, TwinQ, cnn_features, observation_front
+from rsd.envs import make_env, observation_size
+from rsd.nets import (
+    Encoder,
+    PixelEncoder,
+    TanhGaussianPolicy,
+    TwinQ,
+    cnn_features,
+    observation_front,
+)
 from tests._tiny_train import tiny_config
 
 FRAME = 64 * 64 * 3

@@ -35,7 +35,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rsd.envs._base import D4RLFrameEnv, FloatArray, import_gymnasium_robotics_quietly, load_triton_before_gl
+from rsd.envs._base import (
+    D4RLFrameEnv,
+    FloatArray,
+    import_gymnasium_robotics_quietly,
+    load_triton_before_gl,
+)
 
 #: D4RL's initial kitchen state (Gymnasium-Robotics' ``KitchenEnv`` sets the same ``init_qpos``).
 INIT_QPOS = np.array([
