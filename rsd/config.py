@@ -153,7 +153,10 @@ class TrainConfig:
     skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 for the ant envs, 24 for kitchen; docs/reference.md §10, §15.2)", "updates")
     lr_policy: float = _f(1e-4, "Adam lr of the policy π (docs/reference.md §2)", "updates")
     lr_q: float = _f(1e-4, "Adam lr of the twin Q (docs/reference.md §2)", "updates")
-    lr_alpha: float = _f(1e-4, "Adam lr of log α (docs/reference.md §2, §6.2)", "updates")
+    lr_alpha: float = _f(
+        1e-4, "Adam lr of log α (docs/reference.md §2, §6.2); 0 = α stays at alpha_init (METRA's kitchen recipe, "
+        "its --sac_lr_a -1)", "updates"
+    )
     lr_phi: float = _f(
         0.0, "Adam lr of the encoder φ (DADS: of its skill dynamics); 0 = auto: 1e-3 (RSD's code, docs/reference.md "
         "§2, §15.1), for the baselines 1e-3 with baseline_settings=shared and 1e-4 (METRA's code) with own", "updates"
@@ -270,8 +273,8 @@ def _unknown(kind: str, value: object, valid: tuple[str, ...]) -> ConfigError:
 
 #: Per env, the values that every preset takes there (after the preset's own). The kitchen runs METRA's kitchen
 #: recipe (its README: T 50, 8 paths per epoch, 100 gradient steps, minibatch 256, buffer 1e5, discrete skills
-#: of dimension 24) with state observations; evaluations every 125 epochs = 50,000 steps, so the appendix's
-#: 100k / 200k / 300k / 400k steps are evaluated (docs/reference.md §9.4).
+#: of dimension 24, α fixed at its initial 0.01 by --sac_lr_a -1); evaluations every 125 epochs = 50,000 steps,
+#: so the appendix's 100k / 200k / 300k / 400k steps are evaluated (docs/reference.md §9.4).
 ENV_VALUES: dict[str, dict[str, Any]] = {
     "kitchen": {
         "max_path_length": 50,
@@ -280,6 +283,7 @@ ENV_VALUES: dict[str, dict[str, Any]] = {
         "batch_size": 256,
         "buffer_size": 100_000,
         "skill_type": "discrete",
+        "lr_alpha": 0.0,
         "total_env_steps": 400_000,
         "eval_every": 125,
         "checkpoint_every": 50,
@@ -390,8 +394,9 @@ _POSITIVE_INTS = (
     "frame_stack",
 )
 _NON_NEGATIVE_INTS = ("seed", "eval_every", "torch_threads")
-_POSITIVE_FLOATS = ("repr_step_scale", "lr_policy", "lr_q", "lr_alpha", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
+_POSITIVE_FLOATS = ("repr_step_scale", "lr_policy", "lr_q", "lr_phi", "lr_dual", "gen_lr", "alpha_init", "dual_lambda_init")
 _NON_NEGATIVE_FLOATS = (
+    "lr_alpha",
     "dual_slack",
     "centring_weight",
     "gen_grad_clip",

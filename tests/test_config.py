@@ -375,6 +375,7 @@ def test_the_kitchen_takes_metras_kitchen_recipe_under_every_preset():
         assert (cfg.max_path_length, cfg.trajectories_per_epoch, cfg.grad_steps_per_epoch) == (50, 8, 100)
         assert (cfg.batch_size, cfg.buffer_size, cfg.skill_type, cfg.skill_dim) == (256, 100_000, "discrete", 24)
         assert cfg.total_env_steps == 400_000 and cfg.eval_every * 50 * 8 == 50_000
+        assert cfg.lr_alpha == 0.0  # METRA's fixed α (--sac_lr_a -1)
     assert C.make_config("cpu", "rsd", "kitchen").hidden_dim == 256
     assert C.make_config("paper", "rsd", "kitchen").hidden_dim == 1024
     # overrides still win, and other envs are untouched

@@ -223,3 +223,15 @@ def test_finalize_metrics_names_the_first_bad_loss_and_converts_once():
         finalize_metrics({"q": torch.tensor(0.0), "pi": torch.tensor(float("inf")), "alpha": torch.tensor(float("nan"))}, {})
     # non-finite extras are reported, not raised
     assert math.isnan(finalize_metrics({"q": torch.tensor(0.0)}, {"x": torch.tensor(float("nan"))})["x"])
+
+
+def test_lr_alpha_zero_keeps_alpha_at_its_initial_value_while_the_rest_learns():
+    # METRA's kitchen recipe (--sac_lr_a -1): α fixed at alpha_init.
+    sac = SAC(make_cfg(lr_alpha=0.0, alpha_init=0.01), OBS_DIM, SKILL_DIM, ACTION_DIM, "cpu")
+    before = sac.log_alpha.detach().clone()
+    q_before = [p.detach().clone() for p in sac.q.parameters()]
+    for seed in range(3):
+        batch = random_batch(seed=seed)
+        sac.update(batch, torch.randn(batch.obs.shape[0]))
+    assert torch.equal(sac.log_alpha.detach(), before) and math.isclose(before.exp().item(), 0.01, rel_tol=1e-6)
+    assert any(not torch.equal(a, b.detach()) for a, b in zip(q_before, sac.q.parameters(), strict=True))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -32,6 +33,33 @@ def test_stop_and_resume_matches_uninterrupted(tmp_path, method):
     assert resumed == first
     a, b = comparable(full), comparable(resumed)
     assert a.height == b.height == 6
+    assert a.equals(b), f"metrics differ:\n{a}\n{b}"
+
+
+def kitchen_config(tmp_path, method: str, epochs: int, **overrides):
+    """A tiny discrete-skill kitchen run (state observations unless overridden)."""
+    return dataclasses.replace(tiny_config(tmp_path, method, epochs=epochs), env="kitchen", skill_type="discrete",
+                               skill_dim=4, **overrides)
+
+
+@pytest.mark.parametrize(("method", "obs_type"), [("rsd", "state"), ("metra", "pixels")])
+def test_a_discrete_kitchen_run_resumes_exactly(tmp_path, method, obs_type):
+    # rsd: the discrete generator's softmax, optimiser and snapshot; metra on pixels: the CNN encoders.
+    small = {"trajectories_per_epoch": 2, "max_path_length": 5, "min_buffer_size": 10, "batch_size": 4,
+             "hidden_dim": 8, "grad_steps_per_epoch": 2} if obs_type == "pixels" else {}
+    per_epoch = 10 if obs_type == "pixels" else 200
+
+    def cfg(root, epochs):
+        return kitchen_config(root, method, epochs, obs_type=obs_type, frame_stack=1,
+                              total_env_steps=epochs * per_epoch, **small)
+
+    full = train(cfg(tmp_path / "a", 5))
+    first = train(cfg(tmp_path / "b", 3))
+    resumed = train(cfg(tmp_path / "b", 5), resume_dir=first)
+    a, b = comparable(full), comparable(resumed)
+    assert a.height == b.height == 5
+    if method == "rsd":
+        assert a["stage_boundary"].sum() >= 2  # the generator's stages ran on both sides of the resume
     assert a.equals(b), f"metrics differ:\n{a}\n{b}"
 
 
