@@ -10,7 +10,7 @@ import polars as pl
 import pytest
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 
-from rsd import cli
+from rsd import analysis, cli
 from rsd.analysis import stats
 
 TESTS = Path(__file__).resolve().parent
@@ -195,7 +195,7 @@ def test_analysis_and_the_command_never_import_torch(runs_dir, tmp_path):
 import sys
 import rsd.analysis, rsd.cli.analyze
 assert "torch" not in sys.modules, "import rsd.analysis pulled in torch"
-from rsd import cli
+from rsd import analysis, cli
 code = cli.main(["analyze", {str(runs_dir)!r}, "--table", "cover,curves,runs,zero-shot",
                  "--plot", {str(tmp_path / "p.png")!r}])
 assert code == 0, code
@@ -205,3 +205,15 @@ print("clean")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=TESTS, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("clean")
+
+
+def test_a_field_added_after_a_run_was_written_groups_by_the_value_that_run_had(tmp_path, capsys):
+    old = write_run(tmp_path, seed=0, covers={0: 1.0})
+    data = json.loads((old / "config.json").read_text())
+    del data["config"]["baseline_settings"]  # written before the field existed: it ran with shared settings
+    (old / "config.json").write_text(json.dumps(data))
+    write_run(tmp_path, seed=1, covers={0: 3.0})
+    runs = analysis.load_runs([tmp_path])
+    assert sorted(runs.runs["baseline_settings"].to_list()) == ["shared", "shared"]
+    code, out, _ = analyze(capsys, tmp_path, "--by", "baseline_settings", "--table", "cover", "--format", "csv")
+    assert code == 0 and "shared" in out and "null" not in out

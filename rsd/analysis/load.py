@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import glob
-import json
 import os
 import re
 from collections.abc import Iterable, Sequence
@@ -15,6 +14,7 @@ import numpy as np
 import polars as pl
 import polars.selectors as cs
 
+from rsd.config import LEGACY_VALUES
 from rsd.storage.results import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
@@ -24,7 +24,7 @@ from rsd.storage.results import (
     PICTURES_DIR,
     cover_column,
 )
-from rsd.storage.runfiles import RunFileError, verify
+from rsd.storage.runfiles import RunFileError, read_json, verify
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -171,7 +171,9 @@ def _read_config(folder: Path) -> dict[str, Any] | str:
     """The config object of config.json, or why it cannot be used.
 
     Read leniently on purpose (not through ``RunDir.open``): analysis needs only the identity fields, and
-    runs written by other versions of rsd (fields added or removed) must stay comparable.
+    runs written by other versions of rsd (fields added or removed) must stay comparable. A field added after
+    the run was written reads as the value that reproduces what the run did (``rsd.config.LEGACY_VALUES``),
+    so ``--by FIELD`` groups old and new runs alike.
     """
     file = folder / CONFIG_FILE
     if not file.is_file():
@@ -179,9 +181,9 @@ def _read_config(folder: Path) -> dict[str, Any] | str:
             return f"no {CONFIG_FILE} (metrics without a config cannot be grouped)"
         return f"no {CONFIG_FILE} yet (run being created?)"
     try:
-        data = json.loads(file.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        return f"{CONFIG_FILE}: unreadable ({_short(e)})"
+        data = read_json(file)
+    except RunFileError as e:
+        return f"{CONFIG_FILE}: {_short(e).removeprefix(str(file) + ': ')}"
     config = data.get("config") if isinstance(data, dict) else None
     if not isinstance(config, dict):
         return f"{CONFIG_FILE}: no 'config' object"
@@ -189,7 +191,7 @@ def _read_config(folder: Path) -> dict[str, Any] | str:
         value = config.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             return f"{CONFIG_FILE}: config.{key} is missing or not a {kind.__name__}"
-    return config
+    return {**{k: v for k, v in LEGACY_VALUES.items() if k not in config}, **config}
 
 
 def _checksum_problem(file: Path) -> str | None:
@@ -208,7 +210,8 @@ def _checksum_problem(file: Path) -> str | None:
 KITCHEN_COLUMNS = ("eval_kitchen_tasks", "eval_kitchen_tasks_all")
 
 
-def _cover_columns() -> list[str]:
+def _evaluation_columns() -> list[str]:
+    """The periodic evaluation's score columns: CoverCoords per protocol (and its legacy name), the kitchen's tasks."""
     return [*(cover_column(p) for p in COVER_PROTOCOLS), LEGACY_COVER_COLUMN, *KITCHEN_COLUMNS]
 
 
@@ -219,10 +222,10 @@ def _scan_metrics(file: Path, extra: Sequence[str] | None) -> pl.LazyFrame:
     """
     frame = pl.scan_parquet(file)
     if extra is not None:
-        frame = frame.select(cs.by_name(*CORE_METRICS, *_cover_columns(), *extra, require_all=False))
+        frame = frame.select(cs.by_name(*CORE_METRICS, *_evaluation_columns(), *extra, require_all=False))
     return frame.with_columns(
         pl.col("epoch").cast(pl.Int64), pl.col("env_steps").cast(pl.Int64),
-        cs.by_name("wall_time", *_cover_columns(), require_all=False).cast(pl.Float64),
+        cs.by_name("wall_time", *_evaluation_columns(), require_all=False).cast(pl.Float64),
     )
 
 
@@ -235,7 +238,7 @@ def _metrics_problem(file: Path, error: Exception) -> str:
     for name in ("epoch", "env_steps"):
         if name not in schema:
             return f"{METRICS_FILE}: no {name!r} column"
-    for name in [*CORE_METRICS, *_cover_columns()]:
+    for name in [*CORE_METRICS, *_evaluation_columns()]:
         if name in schema and not (schema[name].is_numeric() or schema[name] == pl.Null):
             return f"{METRICS_FILE}: column {name!r} is not numeric ({schema[name]})"
     return f"{METRICS_FILE}: unreadable ({_short(error)})"
