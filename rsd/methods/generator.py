@@ -81,6 +81,29 @@ INFO_KEYS = (
 )
 
 
+#: Stream of the diagnostic's own skill draws (``regret_coverage_corr``), apart from the generator's.
+DIAGNOSTIC_SEED_OFFSET = 0x5EED_D1A6
+
+
+def rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
+    """Spearman's ρ (ties get their average rank); NaN for fewer than 3 points or a constant side."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) != len(y):
+        raise ValueError(f"x and y must have the same length, got {len(x)} and {len(y)}")
+    if len(x) < 3:
+        return math.nan
+
+    def ranks(v: np.ndarray) -> np.ndarray:
+        values, inverse, counts = np.unique(v, return_inverse=True, return_counts=True)
+        ends = np.cumsum(counts)
+        return ((ends - counts + ends - 1) / 2.0)[inverse]
+
+    rx, ry = ranks(x), ranks(y)
+    if rx.std() == 0 or ry.std() == 0:
+        return math.nan
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
 # ----------------------------------------------------------------------------------------------
 # Densities (pure functions of tensors; exposed for the tests and for diagnostics)
 # ----------------------------------------------------------------------------------------------
@@ -249,6 +272,13 @@ class SkillGenerator:
         self._stage_states: list[np.ndarray] = []  # SfReprBuffer: final ψ's of the current stage
         self._stage_epoch = 0  # n (NumSampleTimes): ready epochs since the last boundary
         self._num_boundaries = 0
+        # The regret/coverage diagnostic: each member's regret measured at the last boundary, and the new
+        # training cells its skills added since (trajectories, cells). Its draws come from its own stream
+        # and it runs the regret inside a forked torch RNG, so it never changes what RSD does.
+        self._diag_torch = torch.Generator(device="cpu").manual_seed(int(seed) ^ DIAGNOSTIC_SEED_OFFSET)
+        self._member_regret: dict[int, float] = {}
+        self._member_cells: dict[int, list[float]] = {}
+        self._last_from_population = False
 
     # ---- read-only views ------------------------------------------------------------------
 
@@ -296,6 +326,7 @@ class SkillGenerator:
         """
         info = _nan_info()
         s = self.settings
+        self._last_from_population = False
         if not buffer_ready:
             skills = self._unit_skills()
         elif s.explore_type == "uniform":
@@ -309,6 +340,7 @@ class SkillGenerator:
                 info.update(self._stage_boundary(regret))
             info["population_entropy"] = self._uniform_population_entropy()
             skills = self._sample_population()
+            self._last_from_population = True
             self._stage_epoch += 1
             if not self._stage_states:  # a boundary just cleared it (docs/reference.md §7.4 step 4)
                 self._last_trial.clear()
@@ -466,6 +498,64 @@ class SkillGenerator:
             )
         return info
 
+    # ---- the regret/coverage diagnostic -------------------------------------------------------
+
+    def regret_coverage_diagnostic(self, regret: RegretFn) -> float:
+        """Called by the trainer at a stage boundary, after :meth:`select_skills` and before it snapshots its
+        agent (so ``regret`` is the one the boundary used): Spearman's ρ, over the members of the stage that
+        just ended, between each member's regret measured when that stage began and the new training cells per
+        trajectory its skills added during it (NaN at the first boundary or with fewer than 3 such members);
+        then it measures the regret of the new population's members for the next stage.
+
+        Diagnostic only: its skill draws come from its own stream and the regret runs inside a forked torch
+        RNG, so RSD's choices and random streams are the same with or without it."""
+        corr = self._regret_coverage_correlation()
+        self._measure_member_regrets(regret)
+        return corr
+
+    def _measure_member_regrets(self, regret: RegretFn) -> None:
+        """Each member's mean regret over B draws of its own generator."""
+        self._member_regret, self._member_cells = {}, {}
+        devices = [self.device] if self.device.type == "cuda" else []  # the value estimate draws on the device
+        with torch.random.fork_rng(devices=devices), torch.no_grad():
+            for member_id, (mu, sigma) in self._generators.items():
+                noise = torch.randn(self.settings.batch, self.skill_dim, generator=self._diag_torch)
+                mu_t = torch.as_tensor(mu, dtype=torch.float32)
+                sigma_t = torch.as_tensor(sigma, dtype=torch.float32)
+                z = torch.tanh(mu_t + sigma_t * noise).to(self.device)
+                r, _ = self._call_regret(regret, z)
+                self._member_regret[int(member_id)] = float(r.mean())
+
+    def member_of(self, skills: np.ndarray) -> np.ndarray:
+        """For each skill, the population member most likely to have drawn it (the largest weight × density
+        of its pre-tanh value), as member ids, int64 ``[B]``."""
+        edge = 1.0 - 1e-6  # the clamp can put a skill exactly on the cube's face, where atanh is infinite
+        u = np.arctanh(np.clip(np.asarray(skills, dtype=np.float64), -edge, edge))[:, None, :]
+        ids = np.asarray(self._population.ids(), dtype=np.int64)
+        mus = np.stack([self._generators[int(i)][0] for i in ids])[None]
+        sigmas = np.stack([self._generators[int(i)][1] for i in ids])[None]
+        log_density = (-0.5 * ((u - mus) / sigmas) ** 2 - np.log(sigmas)).sum(-1)
+        weights = np.maximum(self._population.weights(), np.finfo(np.float64).tiny)
+        return ids[np.argmax(log_density + np.log(weights)[None], axis=1)]
+
+    def record_new_cells(self, skills: np.ndarray, new_cells: np.ndarray) -> None:
+        """The training cells each of this epoch's trajectories added (in collection order), credited to the
+        member that most likely drew its skill; only epochs whose skills came from the population count."""
+        if not self._last_from_population or not self._member_regret:
+            return
+        for member_id, cells in zip(self.member_of(skills), np.asarray(new_cells, dtype=np.float64), strict=True):
+            record = self._member_cells.setdefault(int(member_id), [0.0, 0.0])
+            record[0] += 1.0
+            record[1] += float(cells)
+
+    def _regret_coverage_correlation(self) -> float:
+        """Spearman's ρ over the members of the stage that just ended between the regret measured at its start
+        and the new cells per trajectory their skills added during it (NaN with fewer than 3 such members)."""
+        members = [i for i in self._member_regret if self._member_cells.get(i, [0.0])[0] > 0]
+        regrets = [self._member_regret[i] for i in members]
+        cells = [self._member_cells[i][1] / self._member_cells[i][0] for i in members]
+        return rank_correlation(np.asarray(regrets), np.asarray(cells))
+
     def _confidence_points(self) -> tuple[Tensor, Tensor]:
         """atanh and Jacobian of the previous stage's final states (fixed during the 100 steps)."""
         if self._stage_states:
@@ -566,6 +656,12 @@ class SkillGenerator:
             "last_trial": torch.from_numpy(self._last_trial.points()),
             "stage_states": torch.from_numpy(stage_states),
             "rng": self._rng.bit_generator.state,
+            "diagnostic": {
+                "torch_rng": self._diag_torch.get_state(),
+                "member_regret": {str(k): v for k, v in self._member_regret.items()},
+                "member_cells": {str(k): list(v) for k, v in self._member_cells.items()},
+                "last_from_population": self._last_from_population,
+            },
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -610,6 +706,21 @@ class SkillGenerator:
             rng.bit_generator.state = state["rng"]
         except (ValueError, TypeError, KeyError) as err:
             raise ValueError(f"bad state 'rng': {err}") from err
+        # Checkpoints written before the regret/coverage diagnostic have no "diagnostic": it starts afresh.
+        diag = state.get("diagnostic")
+        diag_torch = torch.Generator(device="cpu")
+        diag_torch.set_state(self._diag_torch.get_state())
+        member_regret: dict[int, float] = {}
+        member_cells: dict[int, list[float]] = {}
+        last_from_population = False
+        if diag is not None:
+            try:
+                diag_torch.set_state(torch.as_tensor(diag["torch_rng"], dtype=torch.uint8))
+                member_regret = {int(k): float(v) for k, v in diag["member_regret"].items()}
+                member_cells = {int(k): [float(a), float(b)] for k, (a, b) in diag["member_cells"].items()}
+                last_from_population = bool(diag["last_from_population"])
+            except (RuntimeError, ValueError, TypeError, KeyError, AttributeError) as err:
+                raise ValueError(f"bad state 'diagnostic': {err!r}") from err
 
         new_mu = mu.detach().to(device=self.device, dtype=torch.float32).clone().requires_grad_(True)
         new_rho = rho.detach().to(device=self.device, dtype=torch.float32).clone().requires_grad_(True)
@@ -628,3 +739,6 @@ class SkillGenerator:
         self._stage_epoch = stage_epoch
         self._num_boundaries = num_boundaries
         self._rng = rng
+        self._diag_torch = diag_torch
+        self._member_regret, self._member_cells = member_regret, member_cells
+        self._last_from_population = last_from_population

@@ -9,6 +9,14 @@
   weights, i.e. the regret-aware generator samples its members as a uniform window would.
 
 Computed from the epoch's paths with no gradient and no random draw, so they never change training.
+
+At RSD's stage boundaries the generator also reports ``regret_std`` (the spread of the regret over the
+generator's skills) and ``regret_coverage_corr``: Spearman's ρ, over the members of the stage that just ended,
+between each member's regret measured when the stage began and the new training cells per trajectory its
+skills added during the stage (each collected skill credited to the member most likely to have drawn it).
+Near +1 means the regret points the generator at the skills that then explore; near 0, that it does not
+predict exploration (:meth:`rsd.methods.generator.SkillGenerator.regret_coverage_diagnostic`; its own random
+stream, so it too leaves training unchanged).
 """
 
 from __future__ import annotations

@@ -147,6 +147,8 @@ class Trainer:
             regret = self.regret_and_value if self.generator.regret_returns_value else self.regret
             skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, regret)
             if stage_ended:
+                if hasattr(self.generator, "regret_coverage_diagnostic"):  # before the snapshot zeroes the regret
+                    info["regret_coverage_corr"] = self.generator.regret_coverage_diagnostic(regret)
                 self.last_agent = self.agent.snapshot()
             # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
             return np.asarray(skills, np.float32), {k: v for k, v in info.items() if not math.isnan(v)}
@@ -160,7 +162,10 @@ class Trainer:
         with times.part("collect"):
             paths = self.collector.collect(self.agent.act, skills, deterministic=False)
         self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
-        self.train_coverage.add(paths.xy[:, 1:].reshape(-1, 2))
+        # Path by path, so that each trajectory's new cells are known (RSD credits them to population members).
+        new_cells = np.array([self.train_coverage.add(paths.xy[b, 1:]) for b in range(paths.num_paths)])
+        if self.generator is not None and hasattr(self.generator, "record_new_cells"):
+            self.generator.record_new_cells(skills, new_cells)
         # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action), with φ
         # as it was before this epoch's updates; RSD's generator records it, every method logs its spread.
         final = self.method.represent(torch.as_tensor(paths.obs[:, -1], device=self.device)).float().cpu().numpy()
