@@ -30,7 +30,6 @@ import sys
 import time
 
 import torch
-import torch.nn.functional as F
 
 from rsd.agent import build_agent
 from rsd.batch import Batch
