@@ -65,9 +65,12 @@ def pad_rows(rows: np.ndarray, n: int) -> np.ndarray:
     return rows if len(rows) >= n else np.concatenate([rows, np.repeat(rows[-1:], n - len(rows), axis=0)])
 
 
-def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, deterministic: bool) -> Rollouts:
+def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, deterministic: bool,
+            after_batch: Callable[[int], None] | None = None) -> Rollouts:
     """Run one trajectory per row of ``skills`` in batches of ``collector.num_envs`` (the last batch is
-    padded by repeating its final skill; the padding trajectories are dropped)."""
+    padded by repeating its final skill; the padding trajectories are dropped). ``after_batch(take)``, if
+    given, runs after each batch, before the next one resets the envs; ``take`` is how many of the batch's
+    trajectories are kept."""
     skills = np.asarray(skills, dtype=np.float32)
     if skills.ndim != 2 or skills.shape[0] == 0:
         raise ValueError(f"skills must have shape [N >= 1, d], got {skills.shape}")
@@ -79,6 +82,8 @@ def rollout(collector: Collector, policy: Policy, skills: np.ndarray, *, determi
         paths = collector.collect(policy, pad_rows(chunk, b), deterministic=deterministic)
         obs.append(np.concatenate([paths.obs, paths.next_obs[:, -1:]], axis=1)[:take])
         xy.append(paths.xy[:take])
+        if after_batch is not None:
+            after_batch(take)
     return Rollouts(skills=skills, obs=np.concatenate(obs), xy=np.concatenate(xy))
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rsd.envs.kitchen import METRA_TASKS, TASKS
-from rsd.evaluation.cover import Rollouts, pad_rows
+from rsd.evaluation.cover import Rollouts, rollout
 from rsd.training.collect import Collector, Policy
 
 #: Trajectories of a kitchen evaluation with continuous skills (METRA's num_random_trajectories).
@@ -62,21 +62,14 @@ def evaluation_skills(skill_dim: int, discrete: bool, prior: Callable[[int, np.r
 def kitchen_tasks(collector: Collector, policy: Policy, skills: NDArray[np.float32]) -> KitchenResult:
     """Roll out one trajectory per skill (deterministic actions) and test every step for every task.
 
-    As :func:`rsd.evaluation.cover.rollout`, in batches of ``collector.num_envs``; after each batch the envs'
-    ``tasks_done`` (every state since the reset, tested) are read before the next batch resets them."""
+    After each batch of :func:`rsd.evaluation.cover.rollout`, the envs' ``tasks_done`` (every state since the
+    reset, tested) are read before the next batch resets them."""
     if collector.env_name != "kitchen":
         raise ValueError(f"tasks completed are defined on the kitchen, not on {collector.env_name!r}")
-    skills = np.asarray(skills, dtype=np.float32)
-    if skills.ndim != 2 or skills.shape[0] == 0:
-        raise ValueError(f"skills must have shape [N >= 1, d], got {skills.shape}")
-    b = collector.num_envs
-    obs, xy, done = [], [], []
-    for start in range(0, len(skills), b):
-        chunk = skills[start : start + b]
-        take = len(chunk)
-        paths = collector.collect(policy, pad_rows(chunk, b), deterministic=True)
-        obs.append(np.concatenate([paths.obs, paths.next_obs[:, -1:]], axis=1)[:take])
-        xy.append(paths.xy[:take])
+    done: list[NDArray[np.bool_]] = []
+
+    def read_tasks(take: int) -> None:
         done.append(np.stack([env.unwrapped.tasks_done.copy() for env in collector.envs])[:take])
-    rollouts = Rollouts(skills=skills, obs=np.concatenate(obs), xy=np.concatenate(xy))
+
+    rollouts = rollout(collector, policy, skills, deterministic=True, after_batch=read_tasks)
     return KitchenResult(rollouts=rollouts, done=np.concatenate(done))
