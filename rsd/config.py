@@ -201,6 +201,14 @@ class TrainConfig:
     stage_rule: str = _f("authors", "authors (3·|P_z| epochs) | fixed (fixed_stage_epochs) (docs/reference.md §15.3)", "generator")
     fixed_stage_epochs: int = _f(50, "stage length in epochs when stage_rule=fixed (docs/reference.md §15.3)", "generator")
     explore_type: str = _f("generator", "skills after buffer-ready: generator | uniform U[-1,1]^d (docs/reference.md §7.4)", "generator")
+    explore_uniform_fraction: float = _f(
+        0.0, "with explore_type=generator, the share of each epoch's B skills drawn from U[-1,1]^d instead of P_z "
+        "(rounded to whole skills; 0 = the authors' all-P_z; docs/results.md)", "generator"
+    )
+    gen_regret_weight: float = _f(
+        1.0, "weight of the standardised regret in the generator's loss; 0 = a generator trained on diversity and "
+        "confidence only (an ablation; the authors' and paper's 1; docs/results.md)", "generator"
+    )
 
     # --- baselines ---
     baseline_settings: str = _f(
@@ -402,6 +410,7 @@ _NON_NEGATIVE_FLOATS = (
     "gen_grad_clip",
     "gen_kl_weight",
     "gen_conf_weight",
+    "gen_regret_weight",
     "dedup_threshold",
     "grad_clip_norm",
 )
@@ -526,6 +535,11 @@ def _validate_ranges(cfg: TrainConfig) -> None:
         raise ConfigError(f"tau must be in (0, 1]; got {cfg.tau!r}")
     if not 0.0 <= cfg.min_weight_factor <= 1.0:
         raise ConfigError(f"min_weight_factor must be in [0, 1]; got {cfg.min_weight_factor!r}")
+    if not 0.0 <= cfg.explore_uniform_fraction <= 1.0:
+        raise ConfigError(f"explore_uniform_fraction must lie in [0, 1]; got {cfg.explore_uniform_fraction!r}")
+    if cfg.skill_type == "discrete" and (cfg.explore_uniform_fraction != 0.0 or cfg.gen_regret_weight != 1.0):
+        raise ConfigError("explore_uniform_fraction and gen_regret_weight act on the continuous generator only; "
+                          "leave them at 0 and 1 with skill_type=discrete")
     if not 0.0 < cfg.gen_std_min <= cfg.gen_std_max:
         raise ConfigError(
             f"need 0 < gen_std_min <= gen_std_max; got gen_std_min={cfg.gen_std_min!r}, gen_std_max={cfg.gen_std_max!r}"
@@ -709,7 +723,7 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
 #: when it differs from it, so a run folder written before the field existed keeps its hash and behaviour.
 LEGACY_VALUES: dict[str, Any] = {
     "bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared", "skill_type": "continuous",
-    "obs_type": "state", "frame_stack": 3,
+    "obs_type": "state", "frame_stack": 3, "explore_uniform_fraction": 0.0, "gen_regret_weight": 1.0,
 }
 
 

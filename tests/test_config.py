@@ -33,7 +33,8 @@ DESIGN_FIELDS = {
     "gen_kl_weight": (float, 10.0), "gen_conf_weight": (float, 3.0), "population_size": (int, 20),
     "stage_repeat": (int, 3), "dedup_threshold": (float, 0.1), "min_weight_factor": (float, 0.1),
     "kl_mode": (str, "authors"), "confidence_mode": (str, "chunked"), "stage_rule": (str, "authors"),
-    "fixed_stage_epochs": (int, 50), "explore_type": (str, "generator"), "dads_alt_skills": (int, 100),
+    "fixed_stage_epochs": (int, 50), "explore_type": (str, "generator"),
+    "explore_uniform_fraction": (float, 0.0), "gen_regret_weight": (float, 1.0), "dads_alt_skills": (int, 100),
     "lsd_spectral_norm": (bool, True), "baseline_settings": (str, "shared"),
 }
 RUN_LENGTH_FIELDS = {"total_env_steps", "checkpoint_every", "eval_every"}

@@ -176,6 +176,8 @@ class GeneratorSettings:
     stage_rule: str
     fixed_stage_epochs: int
     explore_type: str
+    explore_uniform_fraction: float
+    gen_regret_weight: float
 
     @classmethod
     def from_cfg(cls, cfg: Any) -> GeneratorSettings:
@@ -340,6 +342,7 @@ class SkillGenerator:
                 info.update(self._stage_boundary(regret))
             info["population_entropy"] = self._uniform_population_entropy()
             skills = self._sample_population()
+            self._mix_in_uniform(skills)
             self._last_from_population = True
             self._stage_epoch += 1
             if not self._stage_states:  # a boundary just cleared it (docs/reference.md §7.4 step 4)
@@ -439,6 +442,18 @@ class SkillGenerator:
         self._population.set_weights_from_scores(self._greedy_scores())
         seed = int(self._rng.integers(0, _SEED_BOUND))
         return self._population.sample(self.settings.batch, seed, SKILL_CLAMP).astype(np.float32)
+
+    @property
+    def uniform_rows(self) -> int:
+        """How many of an epoch's B population skills explore_uniform_fraction replaces (the last rows)."""
+        return int(round(self.settings.explore_uniform_fraction * self.settings.batch))
+
+    def _mix_in_uniform(self, skills: np.ndarray) -> None:
+        """Replace the last :attr:`uniform_rows` skills by U[-1,1]^d draws, in place. Nothing is drawn when
+        there are none, so the fraction 0 leaves the generator's stream as the authors' code has it."""
+        k = self.uniform_rows
+        if k:
+            skills[-k:] = self._rng.uniform(-1.0, 1.0, (k, self.skill_dim)).astype(np.float32)
 
     def _unit_skills(self) -> np.ndarray:
         g = self._rng.standard_normal((self.settings.batch, self.skill_dim))
@@ -543,7 +558,9 @@ class SkillGenerator:
         member that most likely drew its skill; only epochs whose skills came from the population count."""
         if not self._last_from_population or not self._member_regret:
             return
-        for member_id, cells in zip(self.member_of(skills), np.asarray(new_cells, dtype=np.float64), strict=True):
+        keep = len(skills) - self.uniform_rows  # the uniform rows were drawn by no member
+        skills, new_cells = np.asarray(skills)[:keep], np.asarray(new_cells, dtype=np.float64)[:keep]
+        for member_id, cells in zip(self.member_of(skills), new_cells, strict=True):
             record = self._member_cells.setdefault(int(member_id), [0.0, 0.0])
             record[0] += 1.0
             record[1] += float(cells)
@@ -586,12 +603,12 @@ class SkillGenerator:
         if s.kl_mode == "authors":
             kl = kl_surrogate(z, log_q, means, stds)
             kl_mean = kl.mean()
-            policy_loss = (-log_q * r_hat - s.gen_kl_weight * kl).mean()
+            policy_loss = (-s.gen_regret_weight * log_q * r_hat - s.gen_kl_weight * kl).mean()
         else:
             window_samples = self._window_samples(means, stds)
             log_p_window = mixture_log_prob(window_samples, means, stds)
             kl_mean = (log_p_window - tanh_normal_log_prob_of_data(window_samples, mu, sigma)).mean()
-            policy_loss = (-log_q * r_hat).mean() - s.gen_kl_weight * kl_mean
+            policy_loss = (-s.gen_regret_weight * log_q * r_hat).mean() - s.gen_kl_weight * kl_mean
 
         log_q_points = normal_log_prob(conf_u, mu, sigma) - conf_log_jacobian
         conf = confidence_terms(log_q_points, s.batch, s.confidence_mode)
