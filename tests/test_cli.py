@@ -1,6 +1,7 @@
 """`rsd train` and `rsd config show`: argument handling, exit codes, nothing written on bad input."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -185,9 +186,10 @@ def test_config_show_prints_resolved_values_and_docs(capsys):
     assert code == 0
     for name in C.FIELD_NAMES:
         assert name in out and C.FIELD_DOCS[name] in out
-    assert "dual_lambda_init       = 30.0 " in out
-    assert "skill_dim              = 4" in out
-    assert "hidden_dim             = 1024" in out
+    # the names are padded to the longest field name, so match any run of spaces
+    assert re.search(r"^dual_lambda_init +=  ?30\.0 ", out, re.M)
+    assert re.search(r"^skill_dim +=  ?4 ", out, re.M)
+    assert re.search(r"^hidden_dim +=  ?1024 ", out, re.M)
 
 
 def test_config_show_json(capsys):
