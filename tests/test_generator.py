@@ -11,7 +11,7 @@ import types
 import numpy as np
 import pytest
 import torch
-from _generator_cfg import make_cfg
+from _generator_cfg import first_coordinate, make_cfg, place_members
 from numpy.testing import assert_allclose
 
 from rsd.config import ConfigError, make_config, validate
@@ -25,10 +25,6 @@ from rsd.methods.generator import (
 )
 
 READY_EPOCH = 3  # buffer ready during epoch 2 => epoch 3 is the first generator epoch (docs/reference.md §3)
-
-
-def first_coordinate(z: torch.Tensor) -> torch.Tensor:
-    return z[:, 0]
 
 
 def run_epochs(gen, epochs, regret=first_coordinate, start=0, ready_epoch=READY_EPOCH, seed=123):
@@ -47,14 +43,6 @@ def boundary_epochs(log):
     return [epoch for epoch, _, info in log if info["stage_boundary"] == 1.0]
 
 
-def place_members(gen, means, sigma=0.1):
-    """Add members whose component means (tanh of the pre-tanh mean) are `means`."""
-    ids = []
-    for m in means:
-        new_id = gen._add_member(np.arctanh(np.asarray(m, dtype=np.float64)), np.full(gen.skill_dim, sigma))
-        assert new_id is not None
-        ids.append(new_id)
-    return ids
 
 
 def reference_tanh_log_prob(x, mu, sigma, eps=1e-6):

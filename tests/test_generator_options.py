@@ -5,15 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
-from _generator_cfg import make_cfg
+from _generator_cfg import first_coordinate, make_cfg, place_members
 
 from rsd.config import ConfigError, make_config, validate
 from rsd.methods.generator import SkillGenerator
-
-
-def first_coordinate(z: torch.Tensor) -> torch.Tensor:
-    return z[:, 0]
 
 
 @pytest.mark.parametrize("fraction, uniform_rows", [(0.0, 0), (0.25, 4), (0.5, 8), (1.0, 16)])
@@ -21,7 +16,7 @@ def test_the_last_rows_of_a_population_epoch_are_uniform(fraction, uniform_rows)
     gen = SkillGenerator(make_cfg(explore_uniform_fraction=fraction, min_weight_factor=0.0), 2, seed=1, device="cpu")
     assert gen.uniform_rows == uniform_rows
     # One narrow member far from the origin, and the initial member's weight scored to (almost) nothing.
-    gen._add_member(np.arctanh(np.array([0.9, 0.9])), np.full(2, 0.1))
+    place_members(gen, [[0.9, 0.9]], sigma=0.1)
     gen.record_final_states(np.full((16, 2), 0.9, dtype=np.float32))
     skills = np.concatenate([gen.select_skills(True, first_coordinate)[0] for _ in range(4)]).reshape(4, 16, 2)
     near = np.linalg.norm(skills - 0.9, axis=-1) < 0.5
@@ -37,7 +32,7 @@ def test_fraction_zero_draws_exactly_the_authors_skills():
     a = SkillGenerator(make_cfg(), 2, seed=4, device="cpu")
     b = SkillGenerator(make_cfg(explore_uniform_fraction=0.0), 2, seed=4, device="cpu")
     for gen in (a, b):
-        gen._add_member(np.arctanh(np.array([0.5, -0.5])), np.full(2, 0.2))
+        place_members(gen, [[0.5, -0.5]], sigma=0.2)
     for _ in range(8):
         sa, sb = a.select_skills(True, first_coordinate)[0], b.select_skills(True, first_coordinate)[0]
         np.testing.assert_array_equal(sa, sb)

@@ -11,7 +11,7 @@ import numpy as np
 import polars as pl
 import pytest
 import torch
-from _generator_cfg import make_cfg
+from _generator_cfg import make_cfg, place_members
 from scipy import stats as scipy_stats
 
 from rsd.methods.generator import SkillGenerator, rank_correlation
@@ -35,13 +35,9 @@ def test_rank_correlation_is_nan_where_undefined():
         rank_correlation(np.arange(3.0), np.arange(4.0))
 
 
-def place(gen, means, sigma=0.05):
-    return [gen._add_member(np.arctanh(np.asarray(m, dtype=np.float64)), np.full(2, sigma)) for m in means]
-
-
 def test_each_skill_is_credited_to_the_member_that_most_likely_drew_it():
     gen = SkillGenerator(make_cfg(dedup_threshold=0.0), 2, seed=1, device="cpu")
-    left, right = place(gen, [[-0.7, 0.0], [0.7, 0.0]])
+    left, right = place_members(gen, [[-0.7, 0.0], [0.7, 0.0]], sigma=0.05)
     skills = np.array([[-0.69, 0.01], [0.71, -0.02], [0.0, 0.0], [1.0, 0.0]], dtype=np.float32)
     members = gen.member_of(skills)
     assert members[0] == left and members[1] == right
@@ -63,7 +59,7 @@ def drive(gen, epochs, regret, cells_of):
 
 def test_the_correlation_is_plus_one_when_the_members_with_more_regret_add_more_cells():
     gen = SkillGenerator(make_cfg(dedup_threshold=0.0, population_size=10, gen_steps=2), 2, seed=3, device="cpu")
-    place(gen, [[-0.8, 0.0], [-0.3, 0.0], [0.3, 0.0], [0.8, 0.0]])
+    place_members(gen, [[-0.8, 0.0], [-0.3, 0.0], [0.3, 0.0], [0.8, 0.0]], sigma=0.05)
     first = lambda z: z[:, 0]  # noqa: E731  (regret grows with the first coordinate)
     corrs = drive(gen, 3 + 3 * 5 * 3, first, cells_of=lambda s: np.round(10 * (s[:, 0] + 1)))
     assert math.isnan(corrs[0])  # no measurement before the first boundary
@@ -71,7 +67,7 @@ def test_the_correlation_is_plus_one_when_the_members_with_more_regret_add_more_
     assert later and all(c > 0.9 for c in later)
     reversed_gen = SkillGenerator(make_cfg(dedup_threshold=0.0, population_size=10, gen_steps=2), 2, seed=3,
                                   device="cpu")
-    place(reversed_gen, [[-0.8, 0.0], [-0.3, 0.0], [0.3, 0.0], [0.8, 0.0]])
+    place_members(reversed_gen, [[-0.8, 0.0], [-0.3, 0.0], [0.3, 0.0], [0.8, 0.0]], sigma=0.05)
     corrs = drive(reversed_gen, 3 + 3 * 5 * 3, first, cells_of=lambda s: np.round(10 * (1 - s[:, 0])))
     assert all(c < -0.9 for c in corrs[1:] if not math.isnan(c))
 
