@@ -43,6 +43,7 @@ examples:
   rsd train --env antmaze-large --method metra --preset authors --device cuda --precision bf16
   rsd train --env pointmaze-large --method rsd --set batch_size=512 kl_mode=mc
   rsd train --resume runs/pointmaze-large__rsd__0__20250101-120000 --steps 2e6
+  rsd train --env pointmaze-large --method metra --seeds 0-3 --set torch_threads=1   # 4 seeds, one process
 
 --set KEY=VALUE sets any field below (typed: booleans accept true/false/1/0, integers accept 3e6).
 With --resume the configuration comes from RUN_DIR/config.json; only --steps, --device, --tensorboard,
@@ -87,13 +88,17 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--method", help=f"algorithm: {', '.join(config_mod.METHODS)}")
     p.add_argument("--preset", help=f"{' | '.join(config_mod.PRESETS)} (default cpu)")
     p.add_argument("--seed", help="random seed (default 0)")
+    p.add_argument("--seeds", help="several seeds (0-3, 0,2,5) trained together in this process, each in its own "
+                                   "run folder; faster per seed than one after another (docs/sweeps.md)")
     p.add_argument("--steps", help="total environment steps, e.g. 1152000 or 1e7 (default: the preset's)")
     p.add_argument("--device", help="cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--precision", help="fp32 | bf16 (default fp32)")
     p.add_argument("--out", help="folder for run folders (default runs)")
     p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                    help="override any setting listed below (repeatable)")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest valid checkpoint")
+    p.add_argument("--resume", metavar="RUN_DIR", nargs="+",
+                   help="continue the run in RUN_DIR from its newest valid checkpoint (several RUN_DIRs of one "
+                        "configuration: continue them together, as --seeds trained them)")
     p.add_argument("--restart", action="store_true",
                    help="with --resume: when RUN_DIR has no valid checkpoint, train it again from epoch 0 after "
                         "moving what it holds into RUN_DIR/discarded-TIME/ (without this, such a resume stops)")
@@ -159,7 +164,7 @@ def resume_config(args: argparse.Namespace) -> TrainConfig:
     """The stored config of ``args.resume`` with the changes a resumed run may make, validated."""
     from rsd.storage.runlog import RunDir
 
-    stored = RunDir.open(args.resume).config
+    stored = RunDir.open(args.resume[0]).config
     for dest in ("env", "method", "preset"):
         given = getattr(args, dest)
         if given is not None and given != getattr(stored, dest):
@@ -191,20 +196,49 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.restart and not args.resume:
         raise ConfigError("--restart needs --resume RUN_DIR")
+    if args.seeds is not None and (args.seed is not None or args.resume):
+        raise ConfigError("--seeds trains new runs; it cannot be combined with --seed or --resume")
+    if args.resume and len(args.resume) > 1 or args.seeds is not None:
+        return _train_group(args)
     cfg = resume_config(args) if args.resume else new_run_config(args)
     if cfg.tensorboard and (reason := tensorboard_unavailable_reason()) is not None:
         raise ConfigError(reason)
     from rsd.training import trainer
-    resume_dir = Path(args.resume) if args.resume else None
+    resume_dir = Path(args.resume[0]) if args.resume else None
     try:
         run_dir = trainer.train(cfg, resume_dir=resume_dir, restart=args.restart)
-    except trainer.TrainingDiverged as e:
-        print(f"rsd: error: {e}", file=sys.stderr)
-        return 1
-    except trainer.RunWriteError as e:  # a full or read-only disk while writing the run
+    except (trainer.TrainingDiverged, trainer.RunWriteError) as e:  # a full or read-only disk while writing the run
         print(f"rsd: error: {e}", file=sys.stderr)
         return 1
     print(f"run folder: {run_dir}")
+    return 0
+
+
+def _train_group(args: argparse.Namespace) -> int:
+    """`rsd train --seeds …` or `rsd train --resume DIR DIR …`: several seeds in this process."""
+    from rsd.storage.runlog import tensorboard_unavailable_reason
+    from rsd.sweep.plan import parse_seeds
+
+    if args.seeds is not None:
+        base = new_run_config(args)
+        cfgs = [dataclasses.replace(base, seed=seed) for seed in parse_seeds(args.seeds)]
+        dirs: list[Path | None] = [None] * len(cfgs)
+    else:
+        cfgs, dirs = [], []
+        for run_dir in dict.fromkeys(args.resume):
+            cfgs.append(resume_config(argparse.Namespace(**{**vars(args), "resume": [run_dir]})))
+            dirs.append(Path(run_dir))
+    if cfgs[0].tensorboard and (reason := tensorboard_unavailable_reason()) is not None:
+        raise ConfigError(reason)
+    from rsd.training import trainer, vectorised
+
+    try:
+        run_dirs = vectorised.train_seeds(cfgs, dirs, restart=args.restart)
+    except (trainer.TrainingDiverged, trainer.RunWriteError) as e:
+        print(f"rsd: error: {e}", file=sys.stderr)
+        return 1
+    for run_dir in run_dirs:
+        print(f"run folder: {run_dir}")
     return 0
 
 

@@ -61,6 +61,9 @@ from rsd.training.collect import Collector
 from rsd.training.diagnostics import representation_spread, weight_evenness
 from rsd.training.timing import PartTimes
 
+#: The parts of an epoch its metrics row times (``time_<part>``).
+EPOCH_PARTS = ("generator", "collect", "sample", "representation", "sac")
+
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
@@ -124,6 +127,7 @@ class Trainer:
         self.wall_time = 0.0  # wall time at the last epoch
         self.last_cover: int | None = None
         self.last_eval_summary = ""
+        self.evaluated_now = False  # whether the epoch just ended was evaluated
 
     # ---------------------------------------------------------------- one epoch
     def regret(self, z: torch.Tensor) -> torch.Tensor:
@@ -155,8 +159,26 @@ class Trainer:
         return self.method.prior_skills(self.cfg.trajectories_per_epoch, self.prior_rng), {}
 
     def run_epoch(self) -> dict[str, float]:
+        times = PartTimes(EPOCH_PARTS)
+        row = self.collect_epoch(times)
+        if self.buffer_ready:
+            sums: dict[str, float] = {}
+            for _ in range(self.cfg.grad_steps_per_epoch):
+                with times.part("sample"):
+                    batch = Batch.from_numpy(self.buffer.sample(self.cfg.batch_size), self.device)
+                with times.part("representation"):
+                    m = self.method.update_representation(batch)
+                    rewards = self.method.rewards(batch)
+                with times.part("sac"):
+                    m.update(self.agent.update(batch, rewards))
+                for k, v in m.items():
+                    sums[k] = sums.get(k, 0.0) + v
+            self.add_update_metrics(row, sums)
+        return self.finish_row(row, times)
+
+    def collect_epoch(self, times: PartTimes) -> dict[str, float]:
+        """The epoch before its gradient steps: skills, paths, buffer, coverage, final-state ψ's; its row so far."""
         cfg = self.cfg
-        times = PartTimes(("generator", "collect", "sample", "representation", "sac"))
         with times.part("generator"):
             skills, row = self.choose_skills()
         with times.part("collect"):
@@ -176,21 +198,14 @@ class Trainer:
         row.update({k: v for k, v in diagnostics.items() if math.isfinite(v)})  # empty where undefined
         self.env_steps += paths.num_paths * paths.length
         self.buffer_ready = self.buffer_ready or len(self.buffer) >= cfg.min_buffer_size
+        return row
 
-        sums: dict[str, float] = {}
-        if self.buffer_ready:
-            for _ in range(cfg.grad_steps_per_epoch):
-                with times.part("sample"):
-                    batch = Batch.from_numpy(self.buffer.sample(cfg.batch_size), self.device)
-                with times.part("representation"):
-                    m = self.method.update_representation(batch)
-                    rewards = self.method.rewards(batch)
-                with times.part("sac"):
-                    m.update(self.agent.update(batch, rewards))
-                for k, v in m.items():
-                    sums[k] = sums.get(k, 0.0) + v
-            self.grad_steps += cfg.grad_steps_per_epoch
-            row.update({k: v / cfg.grad_steps_per_epoch for k, v in sums.items()})
+    def add_update_metrics(self, row: dict[str, float], sums: dict[str, float]) -> None:
+        """The epoch's gradient steps are done: their metrics' means go into ``row``."""
+        self.grad_steps += self.cfg.grad_steps_per_epoch
+        row.update({k: v / self.cfg.grad_steps_per_epoch for k, v in sums.items()})
+
+    def finish_row(self, row: dict[str, float], times: PartTimes) -> dict[str, float]:
         row.update(times.row())
         row.update(epoch=self.epoch, env_steps=self.env_steps, grad_steps=self.grad_steps,
                    buffer_size=len(self.buffer), train_cover_coords=self.train_coverage.count())
@@ -278,37 +293,53 @@ class Trainer:
                 try:
                     row = self.run_epoch()
                 except FloatingPointError as err:
-                    raise TrainingDiverged(
-                        f"{err} at epoch {self.epoch} ({cfg.precision}); stopping. The last good checkpoint "
-                        f"is kept in {self.run_dir.checkpoints}") from None
-                self.epoch += 1
-                evaluated = cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs)
-                if evaluated:
-                    row.update(self.evaluate())
-                    progress.summary(self.last_eval_summary)
-                row["time_epoch"] = time.perf_counter() - t0
-                row["wall_time"] = self.wall_time = self.wall_time_before + time.perf_counter() - started
-                bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
-                if bad:
-                    raise TrainingDiverged(f"non-finite {bad[0]} at epoch {self.epoch - 1}; stopping. The last "
-                                           f"good checkpoint is kept in {self.run_dir.checkpoints}")
-                self.metrics.append(row, write=False)
-                if tensorboard is not None:
-                    tensorboard.log(row, self.env_steps)
+                    raise self.diverged(err) from None
+                self.end_epoch(row, n_epochs, epoch_seconds=time.perf_counter() - t0,
+                               wall_seconds=time.perf_counter() - started, tensorboard=tensorboard)
                 progress.update(env_steps=self.env_steps, epoch=self.epoch, grad_steps=self.grad_steps,
                                 cover=self.last_cover)
-                if self.epoch % cfg.checkpoint_every == 0 or self.epoch == n_epochs:
-                    # Metrics first: a checkpoint never points past the rows on disk.
-                    self.metrics.write()
-                    self.checkpoint()
-                elif evaluated:
-                    self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
+                if self.evaluated_now:
+                    progress.summary(self.last_eval_summary)
         finally:
             self.metrics.write()
             progress.close()
             if tensorboard is not None:
                 tensorboard.close()
             self.collector.close()
+
+    def diverged(self, err: FloatingPointError) -> TrainingDiverged:
+        return TrainingDiverged(f"{err} at epoch {self.epoch} ({self.cfg.precision}); stopping. The last good "
+                                f"checkpoint is kept in {self.run_dir.checkpoints}")
+
+    def end_epoch(self, row: dict[str, float], n_epochs: int, *, epoch_seconds: float, wall_seconds: float,
+                  tensorboard: TensorBoardLog | None) -> None:
+        """After an epoch's updates: evaluate when due, check the losses, log the row, checkpoint when due.
+
+        ``wall_seconds`` is the time since this process started training (the run's earlier wall time is
+        added). The evaluation's time counts into the epoch's ``time_epoch``.
+        """
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        self.epoch += 1
+        self.evaluated_now = cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs)
+        if self.evaluated_now:
+            row.update(self.evaluate())
+        spent = time.perf_counter() - t0
+        row["time_epoch"] = epoch_seconds + spent
+        row["wall_time"] = self.wall_time = self.wall_time_before + wall_seconds + spent
+        bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
+        if bad:
+            raise TrainingDiverged(f"non-finite {bad[0]} at epoch {self.epoch - 1}; stopping. The last "
+                                   f"good checkpoint is kept in {self.run_dir.checkpoints}")
+        self.metrics.append(row, write=False)
+        if tensorboard is not None:
+            tensorboard.log(row, self.env_steps)
+        if self.epoch % cfg.checkpoint_every == 0 or self.epoch == n_epochs:
+            # Metrics first: a checkpoint never points past the rows on disk.
+            self.metrics.write()
+            self.checkpoint()
+        elif self.evaluated_now:
+            self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
 
 
 def snapshot_state(snap: Any) -> dict[str, Any]:
@@ -351,6 +382,19 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
 
 
 def _train_locked(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool) -> Path:
+    trainer = open_trainer(cfg, run, resume=resume, restart=restart)
+    trainer.run(epochs_for(cfg))
+    if trainer.last_eval_summary:
+        print(f"last evaluation: {trainer.last_eval_summary}")
+    return run.path
+
+
+def open_trainer(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool) -> Trainer:
+    """The trainer of ``run`` (held locked by the caller), at the newest valid checkpoint when resuming.
+
+    Checks the run's files first and refuses (RunDirError, nothing changed) what a resume cannot trust; see
+    :func:`train`. Leaves torch's RNG in the state of the run's own stream.
+    """
     found = None
     if resume:
         remove_stale_temporaries(run.path)
@@ -387,7 +431,4 @@ def _train_locked(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool)
         for name in (EVAL_FILE, POPULATION_FILE):  # evaluations after the checkpoint are redone
             drop_rows_after(run.path / name, trainer.epoch)
         print(f"resuming {run.path} from epoch {trainer.epoch}")
-    trainer.run(epochs_for(cfg))
-    if trainer.last_eval_summary:
-        print(f"last evaluation: {trainer.last_eval_summary}")
-    return run.path
+    return trainer

@@ -1,0 +1,610 @@
+"""Several seeds of one run configuration in one process: `rsd train --seeds 0-3`, `rsd sweep --vectorize N`.
+
+Each seed is an ordinary :class:`rsd.training.trainer.Trainer` with its own run folder, replay buffer, envs,
+generator, random streams, metrics, evaluations and checkpoints; a seed's folder cannot be told from a
+single run's. What the seeds share is the gradient phase of each epoch: their networks are copied into
+stacked ensembles (:mod:`rsd.ensemble`, one ``torch.baddbmm`` per layer over a seed axis), the epoch's
+gradient steps run once for all of them, and the trained weights and Adam moments are copied back. An
+epoch, for the group::
+
+    for each seed (its own torch RNG stream swapped in): skills, paths, buffer, final-state ψ's
+    G times: one minibatch per seed from its own buffer → one stacked φ/λ step, one stacked SAC step
+    for each seed: evaluate when due, metrics row, checkpoint when due
+
+Each loss is the sum over seeds of each seed's own mean and every gradient is clipped per seed, so a seed
+gets exactly its own gradients; Adam is elementwise, so one Adam over stacked tensors is the seeds' Adams
+side by side. The policy noise of the stacked step is drawn, per seed, from that seed's own torch stream
+in the single run's order, so a seed's randomness does not depend on which seeds train beside it. Results
+are not bit-identical to a single run (a batched product sums in another order), but the arithmetic is
+the single run's.
+
+Stacked: SAC (every method) and the φ/λ step of RSD and METRA with continuous or discrete skills, on state
+observations in fp32. Everything else — LSD's spectral-norm φ, DIAYN's and DADS's representation, pixel
+observations, precision bf16 — runs seed after seed inside the same process, with the same result as
+single runs and no speed-up. docs/sweeps.md has the measurements.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from rsd import config as config_mod
+from rsd.batch import Batch
+from rsd.config import ConfigError, TrainConfig, resolve, validate
+from rsd.dists import tanh_log_prob_from_standard
+from rsd.ensemble import EnsembleMLP
+from rsd.methods.metra import METRA, inner_product_reward, metra_constraint
+from rsd.methods.rsd import RSD, psi, rsd_phi_terms, rsd_reward
+from rsd.nets import LOG_STD_MAX, LOG_STD_MIN, MLP
+from rsd.optim import adam
+from rsd.storage.runlog import Progress, RunDir, TensorBoardLog
+from rsd.training.timing import PartTimes
+from rsd.training.trainer import (
+    EPOCH_PARTS,
+    WRITE_FAILURES,
+    RunWriteError,
+    Trainer,
+    TrainingDiverged,
+    epochs_for,
+    open_trainer,
+)
+
+#: The most seeds one process trains (each has its own replay buffer in memory).
+MAX_SEEDS = 64
+
+
+# ---------------------------------------------------------------- each seed's own torch stream
+
+
+class SeedStream:
+    """One seed's torch random stream (CPU, and CUDA when training there), kept apart from the others.
+
+    A single run draws everything from torch's global generator; here each seed's state is held in its own
+    ``torch.Generator`` and swapped into the global one while that seed's own code runs (:meth:`active`), or
+    passed as ``generator=`` to the stacked step's draws (:attr:`noise`).
+    """
+
+    def __init__(self, device: torch.device) -> None:
+        self.device = device
+        self.cpu = torch.Generator()
+        self.cpu.set_state(torch.get_rng_state())
+        self.cuda: torch.Generator | None = None
+        if device.type == "cuda":
+            self.cuda = torch.Generator(device=device)
+            self.cuda.set_state(torch.cuda.get_rng_state(device))
+
+    @property
+    def noise(self) -> torch.Generator:
+        """The generator for draws on the training device."""
+        return self.cuda if self.cuda is not None else self.cpu
+
+    @contextlib.contextmanager
+    def active(self) -> Iterator[None]:
+        """Torch's global generator runs this seed's stream inside the block (and is restored after)."""
+        saved_cpu = torch.get_rng_state()
+        saved_cuda = torch.cuda.get_rng_state(self.device) if self.cuda is not None else None
+        torch.set_rng_state(self.cpu.get_state())
+        if self.cuda is not None:
+            torch.cuda.set_rng_state(self.cuda.get_state(), self.device)
+        try:
+            yield
+        finally:
+            self.cpu.set_state(torch.get_rng_state())
+            torch.set_rng_state(saved_cpu)
+            if self.cuda is not None:
+                self.cuda.set_state(torch.cuda.get_rng_state(self.device))
+                torch.cuda.set_rng_state(saved_cuda, self.device)
+
+
+# ---------------------------------------------------------------- stacked copies of the seeds' parameters
+
+
+def _member_view(stacked: Tensor, i: int, kind: str) -> Tensor:
+    """Member ``i``'s slice of a stacked tensor, shaped as the member's own parameter."""
+    if kind == "weight":  # EnsembleLinear [n, in, out] ↔ nn.Linear [out, in]
+        return stacked[i].T
+    if kind == "bias":  # [n, 1, out] ↔ [out]
+        return stacked[i, 0]
+    return stacked[i]  # a scalar per member: [n] ↔ []
+
+
+class StackedParameters:
+    """Stacked parameters, each paired with the members' parameters it stands for, and their Adam states.
+
+    :meth:`load` copies the members' values (and Adam moments) in, :meth:`store` copies them back out; the
+    optimisers are registered with :meth:`optimiser` so that their states travel too.
+    """
+
+    def __init__(self) -> None:
+        self.pairs: list[tuple[Tensor, list[Tensor], str]] = []
+        self.optimisers: list[tuple[torch.optim.Optimizer, list[torch.optim.Optimizer]]] = []
+
+    def mlp(self, stacked: EnsembleMLP, members: Sequence[MLP]) -> None:
+        for k, layer in enumerate(stacked.layers):
+            linears = [(list(m.hidden) + [m.output])[k] for m in members]
+            self.pairs.append((layer.weight, [lin.weight for lin in linears], "weight"))
+            self.pairs.append((layer.bias, [lin.bias for lin in linears], "bias"))
+
+    def scalar(self, stacked: Tensor, members: Sequence[Tensor]) -> None:
+        self.pairs.append((stacked, list(members), "scalar"))
+
+    def optimiser(self, stacked: torch.optim.Optimizer, members: Sequence[torch.optim.Optimizer]) -> None:
+        self.optimisers.append((stacked, list(members)))
+
+    @torch.no_grad()
+    def load(self) -> None:
+        states = self._state_pairs()
+        for stacked, members, kind in self.pairs:
+            for i, p in enumerate(members):
+                _member_view(stacked.data, i, kind).copy_(p)
+        for opt, member_opts in self.optimisers:
+            opt.state.clear()
+            for p in (p for g in opt.param_groups for p in g["params"]):
+                members, kind = states[id(p)]
+                first = member_opts[0].state.get(members[0])
+                if not first:
+                    continue  # the members have not stepped yet
+                state: dict[str, Tensor] = {}
+                for key, value in first.items():
+                    if key == "step":  # the same count for every member (they step together)
+                        state[key] = value.clone()
+                        continue
+                    state[key] = torch.empty_like(p)
+                    for i, (m, mo) in enumerate(zip(members, member_opts, strict=True)):
+                        _member_view(state[key], i, kind).copy_(mo.state[m][key])
+                opt.state[p] = state
+
+    @torch.no_grad()
+    def store(self, keep: Sequence[int]) -> None:
+        """Copy members ``keep`` back (a diverged member is left as it was before the phase)."""
+        states = self._state_pairs()
+        for stacked, members, kind in self.pairs:
+            for i in keep:
+                members[i].copy_(_member_view(stacked.data, i, kind))
+        for opt, member_opts in self.optimisers:
+            for p, state in opt.state.items():
+                members, kind = states[id(p)]
+                for i in keep:
+                    mine = member_opts[i].state[members[i]]
+                    for key, value in state.items():
+                        if key == "step":
+                            mine[key] = value.clone()
+                        elif key in mine:
+                            mine[key].copy_(_member_view(value, i, kind))
+                        else:
+                            mine[key] = _member_view(value, i, kind).clone()
+
+    def _state_pairs(self) -> dict[int, tuple[list[Tensor], str]]:
+        return {id(stacked): (members, kind) for stacked, members, kind in self.pairs}
+
+
+def clip_per_member(params: Sequence[Tensor], max_norm: float) -> None:
+    """``clip_grad_norm_`` for each member of stacked parameters (axis 0) on its own, as a single run clips."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    n = grads[0].shape[0]
+    norms = torch.stack([torch.linalg.vector_norm(g.reshape(n, -1), dim=1) for g in grads])  # [params, n]
+    total = torch.linalg.vector_norm(norms, dim=0)
+    coef = (max_norm / (total + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(coef.view(n, *([1] * (g.ndim - 1))))
+
+
+def _step(opt: torch.optim.Optimizer, loss: Tensor, params: Sequence[Tensor], clip: float) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if clip > 0:
+        clip_per_member(params, clip)
+    opt.step()
+
+
+def _stack_like(members: Sequence[MLP], activation: Callable[[Tensor], Tensor]) -> EnsembleMLP:
+    first = members[0]
+    sizes = [first.hidden[0].in_features, *(h.out_features for h in first.hidden), first.output.out_features]
+    with torch.random.fork_rng(devices=[]):  # building must not draw from any seed's stream
+        net = EnsembleMLP(len(members), sizes, activation)
+    return net.to(first.output.weight.device)
+
+
+def _lr(opt: torch.optim.Optimizer) -> float:
+    return float(opt.param_groups[0]["lr"])
+
+
+@dataclasses.dataclass(frozen=True)
+class StackedBatch:
+    """The seeds' minibatches stacked on a leading seed axis: ``obs`` ``[n, B, obs_dim]``, ``dones`` ``[n, B]``."""
+
+    obs: Tensor
+    next_obs: Tensor
+    actions: Tensor
+    skills: Tensor
+    s0: Tensor
+    dones: Tensor
+
+    @staticmethod
+    def of(batches: Sequence[Batch]) -> StackedBatch:
+        return StackedBatch(**{f.name: torch.stack([getattr(b, f.name) for b in batches])
+                               for f in dataclasses.fields(StackedBatch)})
+
+
+# ---------------------------------------------------------------- the stacked steps
+
+
+class StackedSAC:
+    """:meth:`rsd.sac.SAC.update` for the members at once: critic → actor → α → Polyak, per-member α."""
+
+    def __init__(self, sacs: Sequence[Any]) -> None:
+        first = sacs[0]
+        self.sacs = list(sacs)
+        self.gamma, self.tau, self.clip = first.gamma, first.tau, first.grad_clip
+        self.target_entropy = first.target_entropy
+        self.action_dim = first.policy.action_dim
+        self.policy = _stack_like([s.policy.net for s in sacs], first.policy.net.activation)
+        self.q1 = _stack_like([s.q.q1 for s in sacs], torch.relu)
+        self.q2 = _stack_like([s.q.q2 for s in sacs], torch.relu)
+        self.q1_target = _stack_like([s.q_target.q1 for s in sacs], torch.relu).requires_grad_(False)
+        self.q2_target = _stack_like([s.q_target.q2 for s in sacs], torch.relu).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(len(sacs), device=first.log_alpha.device))
+        self.q_params = [*self.q1.parameters(), *self.q2.parameters()]
+        self.q_target_params = [*self.q1_target.parameters(), *self.q2_target.parameters()]
+        self.pi_params = list(self.policy.parameters())
+        self.opt_q = adam(self.q_params, _lr(first.opt_q))
+        self.opt_pi = adam(self.pi_params, _lr(first.opt_pi))
+        self.opt_alpha = adam([self.log_alpha], _lr(first.opt_alpha))
+        self.params = StackedParameters()
+        self.params.mlp(self.policy, [s.policy.net for s in sacs])
+        self.params.mlp(self.q1, [s.q.q1 for s in sacs])
+        self.params.mlp(self.q2, [s.q.q2 for s in sacs])
+        self.params.mlp(self.q1_target, [s.q_target.q1 for s in sacs])
+        self.params.mlp(self.q2_target, [s.q_target.q2 for s in sacs])
+        self.params.scalar(self.log_alpha, [s.log_alpha for s in sacs])
+        self.params.optimiser(self.opt_q, [s.opt_q for s in sacs])
+        self.params.optimiser(self.opt_pi, [s.opt_pi for s in sacs])
+        self.params.optimiser(self.opt_alpha, [s.opt_alpha for s in sacs])
+
+    @staticmethod
+    def supports(cfg: TrainConfig) -> bool:
+        return cfg.obs_type == "state" and cfg.precision == "fp32"
+
+    def _sample(self, x: Tensor, streams: Sequence[SeedStream]) -> tuple[Tensor, Tensor]:
+        mean, log_std = self.policy(x).split(self.action_dim, dim=-1)
+        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        shape = mean.shape[1:]
+        noise = torch.stack([torch.randn(shape, generator=s.noise, device=mean.device) for s in streams])
+        action = torch.tanh(mean + noise * torch.exp(log_std))
+        return action, tanh_log_prob_from_standard(noise, log_std, action)
+
+    def step(self, b: StackedBatch, rewards: Tensor, streams: Sequence[SeedStream]) -> dict[str, Tensor]:
+        x = torch.cat([b.obs, b.skills], dim=-1)
+        x_next = torch.cat([b.next_obs, b.skills], dim=-1)
+        alpha = self.log_alpha.detach().exp()[:, None]
+        with torch.no_grad():
+            next_actions, next_log_pi = self._sample(x_next, streams)
+            xa_next = torch.cat([x_next, next_actions], dim=-1)
+            target_min = torch.minimum(self.q1_target(xa_next), self.q2_target(xa_next)).squeeze(-1)
+            target = rewards + (target_min - alpha * next_log_pi) * self.gamma * (1.0 - b.dones)
+        xa = torch.cat([x, b.actions], dim=-1)
+        q1, q2 = self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+        loss_q = 0.5 * (q1 - target).square().mean(-1) + 0.5 * (q2 - target).square().mean(-1)
+        _step(self.opt_q, loss_q.sum(), self.q_params, self.clip)
+
+        # The actor needs ∂Q/∂a only (as SAC._actor_step).
+        self.q1.requires_grad_(False)
+        self.q2.requires_grad_(False)
+        try:
+            actions, log_pi = self._sample(x, streams)
+            xa_new = torch.cat([x, actions], dim=-1)
+            q_new = torch.minimum(self.q1(xa_new), self.q2(xa_new)).squeeze(-1)
+            loss_pi = (alpha * log_pi - q_new).mean(-1)
+            _step(self.opt_pi, loss_pi.sum(), self.pi_params, self.clip)
+        finally:
+            self.q1.requires_grad_(True)
+            self.q2.requires_grad_(True)
+        loss_alpha = -(self.log_alpha[:, None] * (log_pi.detach() + self.target_entropy)).mean(-1)
+        _step(self.opt_alpha, loss_alpha.sum(), [self.log_alpha], self.clip)
+        with torch.no_grad():
+            torch._foreach_mul_(self.q_target_params, 1.0 - self.tau)
+            torch._foreach_add_(self.q_target_params, self.q_params, alpha=self.tau)
+        # The keys and order of SAC.update's metrics.
+        return {"loss_q": loss_q, "loss_pi": loss_pi, "loss_alpha": loss_alpha,
+                "alpha": self.log_alpha.detach().exp(), "q_mean": q1.detach().mean(-1),
+                "log_pi": log_pi.detach().mean(-1), "reward_mean": rewards.mean(-1)}
+
+
+class StackedPhi:
+    """``update_representation`` then ``rewards`` of RSD (continuous) or METRA (either skill type) at once."""
+
+    def __init__(self, methods: Sequence[Any]) -> None:
+        first = methods[0]
+        self.methods = list(methods)
+        self.cfg = first.cfg
+        self.is_rsd = isinstance(first, RSD)
+        self.directions = first._directions if not self.is_rsd else None
+        self.clip = first.grad_clip
+        nets = [m.encoder.mean_net for m in methods]
+        self.net = _stack_like(nets, torch.relu)
+        self.log_lambda = nn.Parameter(torch.zeros(len(methods), device=first.device))
+        self.opt_phi = adam(self.net.parameters(), _lr(first.optimizers["phi"]))
+        self.opt_dual = adam([self.log_lambda], _lr(first.optimizers["dual"]))
+        self.params = StackedParameters()
+        self.params.mlp(self.net, nets)
+        self.params.scalar(self.log_lambda, [m.dual.log for m in methods])
+        self.params.optimiser(self.opt_phi, [m.optimizers["phi"] for m in methods])
+        self.params.optimiser(self.opt_dual, [m.optimizers["dual"] for m in methods])
+
+    @staticmethod
+    def supports(cfg: TrainConfig, method: Any) -> bool:
+        plain = cfg.obs_type == "state" and cfg.precision == "fp32"
+        # LSD (a METRA without the dual, with spectral-norm layers) is not stacked.
+        stackable = isinstance(method, RSD) or (isinstance(method, METRA) and method.dual_constraint
+                                                and not method.spectral_norm)
+        return plain and stackable
+
+    def step(self, b: StackedBatch) -> tuple[dict[str, Tensor], Tensor]:
+        """(metrics, each [n], as the methods name them; rewards [n, B] with the updated φ)."""
+        n = b.obs.shape[1]
+        cfg = self.cfg
+        lam = self.log_lambda.exp()
+        if self.is_rsd:
+            phi = self.net(torch.cat([b.obs, b.next_obs, b.s0], dim=1))
+            t = cfg.max_path_length
+            psi_s, psi_next, psi_0 = (psi(p, t) for p in (phi[:, :n], phi[:, n:2 * n], phi[:, 2 * n:]))
+            terms = rsd_phi_terms(psi_s, psi_next, psi_0, b.skills, t, cfg.dual_slack, cfg.repr_step_scale)
+            per = terms["direction"] + lam.detach()[:, None] * terms["constraint"] + cfg.centring_weight * terms["centring"]
+            loss_phi = -per.mean(-1)
+            constraint = terms["constraint"]
+        else:
+            assert self.directions is not None
+            phi = self.net(torch.cat([b.obs, b.next_obs], dim=1))
+            reward = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
+            constraint = metra_constraint(phi[:, :n], phi[:, n:], cfg.dual_slack)
+            loss_phi = -(reward + lam.detach()[:, None] * constraint).mean(-1)
+        _step(self.opt_phi, loss_phi.sum(), list(self.net.parameters()), self.clip)
+        constraint_mean = constraint.detach().mean(-1)
+        loss_lambda = self.log_lambda * constraint_mean
+        _step(self.opt_dual, loss_lambda.sum(), [self.log_lambda], self.clip)
+
+        with torch.no_grad():
+            phi = self.net(torch.cat([b.obs, b.next_obs], dim=1))
+            if self.is_rsd:
+                t = cfg.max_path_length
+                rewards = rsd_reward(psi(phi[:, :n], t), psi(phi[:, n:], t), b.skills, t, cfg.repr_max_step,
+                                     cfg.repr_step_scale)
+            else:
+                assert self.directions is not None
+                rewards = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
+        # The keys and order of RSD's / METRA's update_representation metrics.
+        if self.is_rsd:
+            metrics = {"loss_phi": loss_phi, "loss_lambda": loss_lambda, "lambda": lam.detach(),
+                       "constraint": constraint_mean, "direction": terms["direction"].detach().mean(-1),
+                       "centring": terms["centring"].detach().mean(-1),
+                       "step_len": terms["step_len"].detach().mean(-1)}
+        else:
+            metrics = {"loss_phi": loss_phi, "loss_lambda": loss_lambda, "phi_reward": reward.detach().mean(-1),
+                       "lambda": lam.detach(), "constraint": constraint_mean}
+        return metrics, rewards
+
+
+# ---------------------------------------------------------------- the group
+
+
+class SeedGroup:
+    """The trainers of one configuration's seeds, run epoch by epoch with a shared gradient phase."""
+
+    def __init__(self, trainers: Sequence[Trainer], streams: Sequence[SeedStream]) -> None:
+        self.trainers = list(trainers)
+        self.streams = list(streams)
+        self._stacked: dict[tuple[int, ...], tuple[StackedPhi | None, StackedSAC | None]] = {}
+        #: the seeds that stopped (index → the error), left out of every later epoch
+        self.failed: dict[int, BaseException] = {}
+
+    def _stacks(self, members: tuple[int, ...]) -> tuple[StackedPhi | None, StackedSAC | None]:
+        if members not in self._stacked:
+            ts = [self.trainers[i] for i in members]
+            cfg = ts[0].cfg
+            phi = StackedPhi([t.method for t in ts]) if StackedPhi.supports(cfg, ts[0].method) else None
+            sac = StackedSAC([t.agent for t in ts]) if StackedSAC.supports(cfg) else None
+            self._stacked[members] = (phi, sac)
+        return self._stacked[members]
+
+    def gradient_phase(self, members: tuple[int, ...], times: PartTimes) -> dict[int, dict[str, float]]:
+        """The epoch's gradient steps for ``members``; their metric sums (the diverged are in ``failed``)."""
+        ts = [self.trainers[i] for i in members]
+        streams = [self.streams[i] for i in members]
+        cfg = ts[0].cfg
+        phi, sac = self._stacks(members)
+        for part in (phi, sac):
+            if part is not None:
+                part.params.load()
+        sums: list[dict[str, float]] = [{} for _ in members]
+        bad: dict[int, str] = {}
+        for _ in range(cfg.grad_steps_per_epoch):
+            with times.part("sample"):
+                batches = [Batch.from_numpy(t.buffer.sample(cfg.batch_size), t.device) for t in ts]
+                stacked = StackedBatch.of(batches)
+            per_seed: list[dict[str, float]] = [{} for _ in members]
+            tensors: dict[str, Tensor] = {}
+            with times.part("representation"):
+                if phi is not None:
+                    m, rewards = phi.step(stacked)
+                    tensors |= m
+                else:
+                    rows = []
+                    for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
+                        with s.active():
+                            try:
+                                per_seed[k] |= t.method.update_representation(batch)
+                            except FloatingPointError as err:
+                                bad.setdefault(k, str(err))
+                            rows.append(t.method.rewards(batch))
+                    rewards = torch.stack(rows)
+            with times.part("sac"):
+                if sac is not None:
+                    tensors |= sac.step(stacked, rewards, streams)
+                else:
+                    for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
+                        with s.active():
+                            try:
+                                per_seed[k] |= t.agent.update(batch, rewards[k])
+                            except FloatingPointError as err:
+                                bad.setdefault(k, str(err))
+            if tensors:  # one device→host transfer for the stacked metrics of every seed
+                names = list(tensors)
+                values = torch.stack([tensors[k].detach().float() for k in names]).tolist()
+                for k in range(len(members)):
+                    for name, column in zip(names, values, strict=True):
+                        per_seed[k][name] = column[k]
+            for k, row in enumerate(per_seed):
+                for name, value in row.items():
+                    if name.startswith("loss_") and not math.isfinite(value) and k not in bad:
+                        bad[k] = f"non-finite {name[len('loss_'):]} loss"
+                    sums[k][name] = sums[k].get(name, 0.0) + value
+        keep = [k for k in range(len(members)) if k not in bad]
+        for part in (phi, sac):
+            if part is not None:
+                part.params.store(keep)
+        for k, why in bad.items():
+            i = members[k]
+            self.failed[i] = self.trainers[i].diverged(FloatingPointError(why))
+        return {members[k]: sums[k] for k in keep}
+
+    def run(self, n_epochs: int, report: Callable[[str], None] = print) -> None:
+        """Train every seed to ``n_epochs``; a seed that fails is reported and left out, the others go on."""
+        steps_per_epoch = self.trainers[0].cfg.trajectories_per_epoch * self.trainers[0].cfg.max_path_length
+        progress = Progress(total_env_steps=len(self.trainers) * n_epochs * steps_per_epoch,
+                            initial_env_steps=sum(t.env_steps for t in self.trainers),
+                            initial_grad_steps=sum(t.grad_steps for t in self.trainers))
+        boards = [TensorBoardLog(t.run_dir.tensorboard_dir) if t.cfg.tensorboard else None for t in self.trainers]
+        started = time.perf_counter()
+        try:
+            while True:
+                waiting = [i for i, t in enumerate(self.trainers) if i not in self.failed and t.epoch < n_epochs]
+                if not waiting:
+                    break
+                # Seeds resumed from different epochs: the ones behind train alone until they catch up.
+                epoch = min(self.trainers[i].epoch for i in waiting)
+                members = tuple(i for i in waiting if self.trainers[i].epoch == epoch)
+                self._epoch(members, n_epochs, started, boards, progress, report)
+                live = [t for i, t in enumerate(self.trainers) if i not in self.failed]
+                progress.update(env_steps=sum(t.env_steps for t in self.trainers),
+                                epoch=min((t.epoch for t in live), default=epoch),
+                                grad_steps=sum(t.grad_steps for t in self.trainers))
+        finally:
+            for t in self.trainers:
+                t.metrics.write()
+                t.collector.close()
+            for board in boards:
+                if board is not None:
+                    board.close()
+            progress.close()
+
+    def _epoch(self, members: tuple[int, ...], n_epochs: int, started: float, boards: list[Any],
+               progress: Progress, report: Callable[[str], None]) -> None:
+        t0 = time.perf_counter()
+        own = {i: PartTimes(EPOCH_PARTS) for i in members}
+        rows: dict[int, dict[str, float]] = {}
+        for i in members:
+            with self.streams[i].active():
+                rows[i] = self.trainers[i].collect_epoch(own[i])
+        ready = tuple(i for i in members if self.trainers[i].buffer_ready)
+        if ready:
+            shared = PartTimes(EPOCH_PARTS)
+            sums = self.gradient_phase(ready, shared)
+            for i in ready:
+                if i in sums:
+                    self.trainers[i].add_update_metrics(rows[i], sums[i])
+                    for part, seconds in shared.seconds.items():  # each seed's share of the shared work
+                        own[i].seconds[part] += seconds / len(ready)
+        alive = [i for i in members if i not in self.failed]
+        spent = time.perf_counter() - t0
+        for i in alive:
+            t = self.trainers[i]
+            row = t.finish_row(rows[i], own[i])
+            with self.streams[i].active():
+                try:
+                    t.end_epoch(row, n_epochs, epoch_seconds=spent / len(members),
+                                wall_seconds=time.perf_counter() - started, tensorboard=boards[i])
+                except TrainingDiverged as err:
+                    self.failed[i] = err
+                    continue
+            if t.evaluated_now:
+                progress.summary(f"seed {t.cfg.seed}: {t.last_eval_summary}")
+        for i in members:
+            if i in self.failed and not getattr(self.failed[i], "_reported", False):
+                report(f"seed {self.trainers[i].cfg.seed} stopped: {self.failed[i]}")
+                self.failed[i]._reported = True  # type: ignore[attr-defined]
+
+
+# ---------------------------------------------------------------- entry point
+
+
+def check_group(cfgs: Sequence[TrainConfig]) -> list[TrainConfig]:
+    """The resolved, validated configurations of one group: they may differ in their seed only."""
+    if not cfgs:
+        raise ConfigError("no seeds to train")
+    if len(cfgs) > MAX_SEEDS:
+        raise ConfigError(f"{len(cfgs)} seeds in one process; at most {MAX_SEEDS} are accepted")
+    out = []
+    for cfg in cfgs:
+        cfg = resolve(cfg)
+        validate(cfg)
+        out.append(cfg)
+    seeds = [c.seed for c in out]
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"each seed may appear once; got {seeds}")
+    first = config_mod.to_dict(dataclasses.replace(out[0], seed=0))
+    for cfg in out[1:]:
+        other = config_mod.to_dict(dataclasses.replace(cfg, seed=0))
+        differ = sorted(k for k in first if first[k] != other.get(k))
+        if differ:
+            raise ConfigError(f"seeds trained together must share every setting but the seed; seed {cfg.seed} "
+                              f"differs from seed {out[0].seed} in {', '.join(differ)}")
+    return out
+
+
+def train_seeds(cfgs: Sequence[TrainConfig], resume_dirs: Sequence[Path | None] | None = None, *,
+                restart: bool = False, report: Callable[[str], None] = print) -> list[Path]:
+    """Train the seeds of ``cfgs`` (one configuration, several seeds) in this process; their run folders.
+
+    ``resume_dirs[i]`` (None: a new run) continues seed i's run as :func:`rsd.training.trainer.train` does,
+    with the same checks. Raises the first seed's error when any seed fails, after the others have finished.
+    """
+    cfgs = check_group(cfgs)
+    dirs = list(resume_dirs) if resume_dirs is not None else [None] * len(cfgs)
+    if len(dirs) != len(cfgs):
+        raise ValueError(f"{len(dirs)} run folders for {len(cfgs)} seeds")
+    runs = [RunDir.open(d) if d is not None else RunDir.create(c) for c, d in zip(cfgs, dirs, strict=True)]
+    with contextlib.ExitStack() as locks:
+        for run in runs:
+            locks.enter_context(run.lock())
+        current: RunDir | None = None
+        try:
+            trainers, streams = [], []
+            for cfg, run, d in zip(cfgs, runs, dirs, strict=True):
+                current = run
+                trainers.append(open_trainer(cfg, run, resume=d is not None, restart=restart))
+                streams.append(SeedStream(trainers[-1].device))
+            current = None
+            group = SeedGroup(trainers, streams)
+            group.run(epochs_for(cfgs[0]), report=report)
+        except OSError as e:
+            if e.errno not in WRITE_FAILURES:
+                raise
+            raise RunWriteError((current or runs[0]).path, e) from e
+    for t in group.trainers:
+        if t.last_eval_summary:
+            report(f"seed {t.cfg.seed}, last evaluation: {t.last_eval_summary}")
+    if group.failed:
+        first = min(group.failed)
+        raise group.failed[first]
+    return [run.path for run in runs]
