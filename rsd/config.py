@@ -59,6 +59,9 @@ SEED_LIMIT = 2**32
 MAX_ENV_STEPS = 10**12
 #: The largest value any other integer field accepts (exact in a float, as JSON readers need).
 MAX_INT = 2**53
+#: The most seeds one process trains together (`rsd train --seeds`, `rsd sweep --vectorize`); each has its
+#: own replay buffer and envs in memory.
+MAX_SEEDS_PER_PROCESS = 64
 
 #: Fields that may change between a run and its resumption; every other field enters :func:`config_hash`.
 RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(

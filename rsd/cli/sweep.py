@@ -17,6 +17,7 @@ EXAMPLES = """\
 examples:
   rsd sweep --env pointmaze-large --method rsd,metra --seeds 0-2 --jobs 2
   rsd sweep --env pointmaze-large,antmaze-large --method rsd --seeds 0,3,5 --steps 2e6 --dry-run
+  rsd sweep --env pointmaze-large --method rsd,metra --seeds 0-7 --jobs 2 --vectorize 4 --set torch_threads=1
   rsd sweep --env antmaze-large --method rsd,metra,lsd --seeds 0-4 --preset authors --set device=cuda \\
       --backend ray --address auto --cpus-per-trial 4 --gpus-per-trial 0.5
 
@@ -45,6 +46,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local: a pool of processes on this machine (default); ray: Ray Tune trials")
     p.add_argument("--jobs", type=int, help="runs at once (local default 1; ray default: as resources allow)")
+    p.add_argument("--vectorize", type=int, default=1, metavar="N",
+                   help="train up to N seeds of one env × method in each process, stacked (default 1: one run "
+                        "per process); --jobs then counts processes. Local backend only (docs/sweeps.md)")
     p.add_argument("--dry-run", action="store_true", help="print the planned runs (new / resume / finished) and stop")
     ray = p.add_argument_group("ray backend (pip install 'rsd[ray]')")
     ray.add_argument("--address", help="existing Ray cluster (auto, ray://host:10001, host:6379); "
@@ -72,6 +76,10 @@ def _check_backend_flags(args: argparse.Namespace) -> None:
         raise ConfigError(f"--gpus-per-trial must be >= 0; got {args.gpus_per_trial:g}")
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1; got {args.jobs}")
+    if not 1 <= args.vectorize <= config_mod.MAX_SEEDS_PER_PROCESS:
+        raise ConfigError(f"--vectorize must be between 1 and {config_mod.MAX_SEEDS_PER_PROCESS}; got {args.vectorize}")
+    if args.vectorize > 1 and args.backend != "local":
+        raise ConfigError("--vectorize works with the local backend only (a Ray trial trains one run)")
 
 
 def _plan(args: argparse.Namespace) -> list[Any]:
@@ -94,6 +102,11 @@ def run(args: argparse.Namespace) -> int:
 
     runs = _plan(args)
     print(sweep.describe_plan(runs), end="", flush=True)
+    if args.vectorize > 1:
+        _, left = sweep.split_finished(runs)
+        groups = sweep.group_seeds(left, args.vectorize)
+        print(f"seeds trained together: {len(left)} runs in {len(groups)} processes of up to {args.vectorize} "
+              f"seeds, {args.jobs or 1} at a time", flush=True)
     if (args.gpus_per_trial or 0) > 0 and any(r.cfg.device == "cpu" for r in runs):
         print("rsd sweep: note: --gpus-per-trial reserves GPUs but the runs train on the CPU; "
               "add --set device=cuda to use them", file=sys.stderr)
@@ -120,7 +133,7 @@ def _execute(args: argparse.Namespace, runs: list[Any], report: Callable[[Any], 
     from rsd import sweep
 
     if args.backend == "local":
-        for result in sweep.run_local(runs, jobs=args.jobs or 1):
+        for result in sweep.run_local(runs, jobs=args.jobs or 1, vectorize=args.vectorize):
             report(result)
         return
     from rsd.sweep import on_ray as sweep_ray

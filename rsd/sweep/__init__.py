@@ -28,6 +28,7 @@ line per run as it ends (:meth:`RunResult.line`).
 
 from rsd.sweep.local import (
     describe_plan,
+    group_seeds,
     run_local,
     split_finished,
     summary,
@@ -54,6 +55,7 @@ from rsd.sweep.run import (
     final_cover_coords,
     last_line,
     redirect_output,
+    run_group,
     run_lock,
     run_one,
 )
@@ -70,6 +72,7 @@ __all__ = [
     "describe_plan",
     "existing_runs",
     "final_cover_coords",
+    "group_seeds",
     "last_line",
     "newest_checkpoint_epoch",
     "parse_list",
@@ -77,6 +80,7 @@ __all__ = [
     "plan_sweep",
     "redirect_output",
     "run_local",
+    "run_group",
     "run_lock",
     "run_one",
     "split_finished",

@@ -17,7 +17,7 @@ from typing import Any
 from rsd import config as config_mod
 from rsd.config import ConfigError, TrainConfig
 from rsd.sweep.plan import SweepRun
-from rsd.sweep.run import RunResult, run_one
+from rsd.sweep.run import RunResult, run_group, run_one
 
 #: Seconds the local backend waits for its runs to stop after Ctrl-C before terminating them.
 STOP_GRACE_S = 30.0
@@ -48,13 +48,30 @@ def split_finished(runs: Sequence[SweepRun]) -> tuple[list[RunResult], list[Swee
     return finished, pending
 
 
-def _worker(conn: multiprocessing.connection.Connection, config: dict[str, Any]) -> None:
-    """Entry point of one local worker process: run, send the result back as a dict."""
-    conn.send(run_one(config).to_dict())
+def _worker(conn: multiprocessing.connection.Connection, configs: list[dict[str, Any]]) -> None:
+    """Entry point of one local worker process: run (one run, or seeds together), send the results back."""
+    results = [run_one(configs[0])] if len(configs) == 1 else run_group(configs)
+    conn.send([r.to_dict() for r in results])
     conn.close()
 
 
-def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
+def group_seeds(runs: Sequence[SweepRun], vectorize: int) -> list[list[SweepRun]]:
+    """The runs in groups of at most ``vectorize`` that differ in their seed only, in the order planned."""
+    if vectorize < 1:
+        raise ConfigError(f"--vectorize must be >= 1; got {vectorize}")
+    open_groups: dict[str, list[SweepRun]] = {}
+    groups: list[list[SweepRun]] = []
+    for run in runs:
+        key = config_mod.config_hash(dataclasses.replace(run.cfg, seed=0))
+        group = open_groups.get(key)
+        if group is None or len(group) >= vectorize:
+            group = open_groups[key] = []
+            groups.append(group)
+        group.append(run)
+    return groups
+
+
+def run_local(runs: Sequence[SweepRun], jobs: int = 1, vectorize: int = 1) -> Iterator[RunResult]:
     """Run the runs that are not finished, at most ``jobs`` at a time; yields each `RunResult` as it ends.
 
     Every run gets its own freshly spawned process (spawn, not fork: torch and fork do not mix), so a run
@@ -64,12 +81,16 @@ def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
     to write their metrics and are then terminated; a KeyboardInterrupt is raised. Whatever they trained past
     their last checkpoint is retrained next time. (Without the SIGTERM handler a killed sweep would leave its
     workers training on, unseen, holding their runs' locks.)
+
+    ``vectorize`` > 1 trains up to that many seeds of one configuration in each process
+    (`rsd.training.vectorised`); ``jobs`` then counts those processes.
     """
     if jobs < 1:
         raise ConfigError(f"--jobs must be >= 1; got {jobs}")
     threads = threads_per_run(jobs)
-    finished, pending = split_finished(runs)
+    finished, left = split_finished(runs)
     yield from finished
+    pending = group_seeds(left, vectorize)
     pending.reverse()
     ctx = multiprocessing.get_context("spawn")
     running: dict[Any, tuple[Any, SweepRun, float]] = {}
@@ -77,16 +98,17 @@ def run_local(runs: Sequence[SweepRun], jobs: int = 1) -> Iterator[RunResult]:
     try:
         while pending or running:
             while pending and len(running) < jobs:
-                run = pending.pop()
+                group = pending.pop()
                 receiver, sender = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_worker, args=(sender, config_mod.to_dict(with_threads(run.cfg, threads))),
-                                   name=f"rsd-sweep-{run.label}", daemon=False)
+                configs = [config_mod.to_dict(with_threads(run.cfg, threads)) for run in group]
+                proc = ctx.Process(target=_worker, args=(sender, configs), name=f"rsd-sweep-{group[0].label}",
+                                   daemon=False)
                 proc.start()
                 sender.close()  # only the child holds the sending end: its death makes `receiver` readable
-                running[receiver] = (proc, run, time.perf_counter())
+                running[receiver] = (proc, group, time.perf_counter())
             for ready in multiprocessing.connection.wait(list(running)):
-                proc, run, started = running.pop(ready)
-                yield _collect(ready, proc, run, started)
+                proc, group, started = running.pop(ready)
+                yield from _collect(ready, proc, group, started)
     except KeyboardInterrupt:
         _stop([proc for proc, _, _ in running.values()])
         raise
@@ -107,7 +129,7 @@ def _interrupt_on_sigterm() -> Any:
     return signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
 
 
-def _collect(receiver: Any, proc: Any, run: SweepRun, started: float) -> RunResult:
+def _collect(receiver: Any, proc: Any, group: list[SweepRun], started: float) -> list[RunResult]:
     try:
         data = receiver.recv()
     except EOFError:
@@ -115,11 +137,11 @@ def _collect(receiver: Any, proc: Any, run: SweepRun, started: float) -> RunResu
     proc.join()
     receiver.close()
     if data is not None:
-        return RunResult(**data)
+        return [RunResult(**d) for d in data]
     code = proc.exitcode
     why = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-    return RunResult(run.label, "failed", error=f"worker process died ({why}); see its train.log",
-                     epochs=run.epochs, seconds=time.perf_counter() - started)
+    return [RunResult(run.label, "failed", error=f"worker process died ({why}); see its train.log",
+                      epochs=run.epochs, seconds=time.perf_counter() - started) for run in group]
 
 
 def _stop(procs: list[Any]) -> None:

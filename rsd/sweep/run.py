@@ -112,6 +112,97 @@ def _train_decided(cfg: TrainConfig, label: str) -> RunResult:
     return result
 
 
+def run_group(configs: list[dict[str, Any]]) -> list[RunResult]:
+    """`run_one` for several seeds of one configuration trained together in this process; never raises.
+
+    Each run is locked and decided as `run_one` does (a busy or finished run is left out); the rest train
+    with `rsd.training.vectorised.train_group`. The group's output goes to the first trained run's
+    train.log; the others' train.log says where it is.
+    """
+    started = time.perf_counter()
+    cfgs = [config_mod.from_dict(c) for c in configs]
+    labels = [SweepRun(cfg).label for cfg in cfgs]
+    results: dict[int, RunResult] = {}
+    try:
+        with contextlib.ExitStack() as locks:
+            todo = []
+            for i, cfg in enumerate(cfgs):
+                if not locks.enter_context(run_lock(cfg)):
+                    results[i] = RunResult(labels[i], "busy", epochs=target_epochs(cfg))
+                else:
+                    todo.append(i)
+            _train_group_decided(cfgs, labels, todo, results)
+    except (KeyboardInterrupt, Exception) as e:  # before training: a lock folder, a run folder unreadable, ...
+        # (training itself reports its own outcome per run); runs not yet ended get this outcome
+        status = "interrupted" if isinstance(e, KeyboardInterrupt) else "failed"
+        for i, cfg in enumerate(cfgs):
+            if i not in results or results[i].status == "ok":
+                results[i] = RunResult(labels[i], status, epochs=target_epochs(cfg),
+                                       error=None if status == "interrupted" else last_line(e),
+                                       run_dir=results[i].run_dir if i in results else None)
+    seconds = time.perf_counter() - started
+    for result in results.values():
+        result.seconds = result.seconds or seconds
+    return [results[i] for i in range(len(cfgs))]
+
+
+def _train_group_decided(cfgs: list[TrainConfig], labels: list[str], todo: list[int],
+                         results: dict[int, RunResult]) -> None:
+    from rsd.storage.checkpoint import list_checkpoints
+    from rsd.storage.runlog import RunDir
+    from rsd.training.vectorised import train_group
+
+    members, dirs, restarts = [], [], []
+    for i in todo:
+        action, existing = decide(cfgs[i])
+        target = target_epochs(cfgs[i])
+        if action == "skip":
+            assert existing is not None
+            results[i] = RunResult(labels[i], "skipped", run_dir=str(existing.path), from_epoch=existing.epoch,
+                                   epochs=target)
+            continue
+        run_dir = existing.path if existing is not None else RunDir.create(cfgs[i]).path
+        results[i] = RunResult(labels[i], "ok", run_dir=str(run_dir), from_epoch=existing.epoch if existing else 0,
+                               epochs=target, resumed=existing is not None)
+        members.append(i)
+        dirs.append(run_dir)
+        restarts.append(not list_checkpoints(run_dir))
+    if not members:
+        return
+    log_dir = dirs[0]
+    seeds = ", ".join(str(cfgs[i].seed) for i in members)
+    for i, run_dir in zip(members[1:], dirs[1:]):
+        with open(run_dir / LOG_FILE, "a") as f:
+            f.write(f"rsd sweep: {'resuming' if results[i].resumed else 'new run'} {labels[i]}, trained in one "
+                    f"process with seeds {seeds} (pid {os.getpid()}); the output is in {log_dir / LOG_FILE}\n")
+    with redirect_output(log_dir / LOG_FILE) as log:
+        print(f"rsd sweep: seeds {seeds} of {labels[members[0]].rsplit('__', 1)[0]} in one process "
+              f"(pid {os.getpid()}): " + "; ".join(
+                  f"{labels[i]} {'resumed from epoch ' + str(results[i].from_epoch) if results[i].resumed else 'new'}"
+                  f" in {d}" for i, d in zip(members, dirs)), flush=True)
+        group_started = time.perf_counter()
+        try:
+            _, failed = train_group([cfgs[i] for i in members], dirs, restart=restarts)
+        except KeyboardInterrupt:
+            print("rsd sweep: interrupted", file=log, flush=True)
+            for i in members:
+                results[i].status = "interrupted"
+            return
+        except Exception as e:
+            traceback.print_exc(file=log)
+            for i in members:
+                results[i].status, results[i].error = "failed", last_line(e)
+            return
+        seconds = time.perf_counter() - group_started
+        for k, i in enumerate(members):
+            results[i].seconds = seconds
+            if k in failed:
+                print(f"rsd sweep: {labels[i]} failed: {failed[k]}", file=log, flush=True)
+                results[i].status, results[i].error = "failed", last_line(failed[k])
+            else:
+                results[i].cover_coords = final_cover_coords(Path(dirs[k]))
+
+
 def last_line(error: BaseException) -> str:
     """``"Type: last line of the message"``, what a summary line can show of an error."""
     lines = str(error).strip().splitlines()

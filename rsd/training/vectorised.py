@@ -39,7 +39,13 @@ from torch import Tensor, nn
 
 from rsd import config as config_mod
 from rsd.batch import Batch
-from rsd.config import ConfigError, TrainConfig, resolve, validate
+from rsd.config import (
+    MAX_SEEDS_PER_PROCESS,
+    ConfigError,
+    TrainConfig,
+    resolve,
+    validate,
+)
 from rsd.dists import tanh_log_prob_from_standard
 from rsd.ensemble import EnsembleMLP
 from rsd.methods.metra import METRA, inner_product_reward, metra_constraint
@@ -57,10 +63,6 @@ from rsd.training.trainer import (
     epochs_for,
     open_trainer,
 )
-
-#: The most seeds one process trains (each has its own replay buffer in memory).
-MAX_SEEDS = 64
-
 
 # ---------------------------------------------------------------- each seed's own torch stream
 
@@ -552,8 +554,8 @@ def check_group(cfgs: Sequence[TrainConfig]) -> list[TrainConfig]:
     """The resolved, validated configurations of one group: they may differ in their seed only."""
     if not cfgs:
         raise ConfigError("no seeds to train")
-    if len(cfgs) > MAX_SEEDS:
-        raise ConfigError(f"{len(cfgs)} seeds in one process; at most {MAX_SEEDS} are accepted")
+    if len(cfgs) > MAX_SEEDS_PER_PROCESS:
+        raise ConfigError(f"{len(cfgs)} seeds in one process; at most {MAX_SEEDS_PER_PROCESS} are accepted")
     out = []
     for cfg in cfgs:
         cfg = resolve(cfg)
@@ -573,16 +575,28 @@ def check_group(cfgs: Sequence[TrainConfig]) -> list[TrainConfig]:
 
 
 def train_seeds(cfgs: Sequence[TrainConfig], resume_dirs: Sequence[Path | None] | None = None, *,
-                restart: bool = False, report: Callable[[str], None] = print) -> list[Path]:
+                restart: bool | Sequence[bool] = False, report: Callable[[str], None] = print) -> list[Path]:
     """Train the seeds of ``cfgs`` (one configuration, several seeds) in this process; their run folders.
 
     ``resume_dirs[i]`` (None: a new run) continues seed i's run as :func:`rsd.training.trainer.train` does,
-    with the same checks. Raises the first seed's error when any seed fails, after the others have finished.
+    with the same checks; ``restart`` (one flag, or one per seed) as there. When a seed fails, the others
+    train on; then the first failed seed's error is raised.
     """
+    paths, failed = train_group(cfgs, resume_dirs, restart=restart, report=report)
+    if failed:
+        raise failed[min(failed)]
+    return paths
+
+
+def train_group(cfgs: Sequence[TrainConfig], resume_dirs: Sequence[Path | None] | None = None, *,
+                restart: bool | Sequence[bool] = False,
+                report: Callable[[str], None] = print) -> tuple[list[Path], dict[int, BaseException]]:
+    """:func:`train_seeds` that returns (the run folders, {index of a seed that failed: its error})."""
     cfgs = check_group(cfgs)
     dirs = list(resume_dirs) if resume_dirs is not None else [None] * len(cfgs)
-    if len(dirs) != len(cfgs):
-        raise ValueError(f"{len(dirs)} run folders for {len(cfgs)} seeds")
+    restarts = [restart] * len(cfgs) if isinstance(restart, bool) else list(restart)
+    if len(dirs) != len(cfgs) or len(restarts) != len(cfgs):
+        raise ValueError(f"{len(dirs)} run folders and {len(restarts)} restart flags for {len(cfgs)} seeds")
     runs = [RunDir.open(d) if d is not None else RunDir.create(c) for c, d in zip(cfgs, dirs, strict=True)]
     with contextlib.ExitStack() as locks:
         for run in runs:
@@ -590,9 +604,9 @@ def train_seeds(cfgs: Sequence[TrainConfig], resume_dirs: Sequence[Path | None] 
         current: RunDir | None = None
         try:
             trainers, streams = [], []
-            for cfg, run, d in zip(cfgs, runs, dirs, strict=True):
+            for cfg, run, d, again in zip(cfgs, runs, dirs, restarts, strict=True):
                 current = run
-                trainers.append(open_trainer(cfg, run, resume=d is not None, restart=restart))
+                trainers.append(open_trainer(cfg, run, resume=d is not None, restart=again))
                 streams.append(SeedStream(trainers[-1].device))
             current = None
             group = SeedGroup(trainers, streams)
@@ -604,7 +618,4 @@ def train_seeds(cfgs: Sequence[TrainConfig], resume_dirs: Sequence[Path | None] 
     for t in group.trainers:
         if t.last_eval_summary:
             report(f"seed {t.cfg.seed}, last evaluation: {t.last_eval_summary}")
-    if group.failed:
-        first = min(group.failed)
-        raise group.failed[first]
-    return [run.path for run in runs]
+    return [run.path for run in runs], dict(group.failed)
