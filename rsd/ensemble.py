@@ -7,7 +7,7 @@ stacks existing :class:`rsd.nets.MLP` networks (so each seed keeps the initial w
 gave it) and ``member`` copies one back out; ``tests/test_ensemble.py`` checks that outputs and gradients
 equal the separate networks'. ``benches/python/bench_ensemble.py`` measures the speed.
 
-Not yet used by the trainer: the vectorised trainer that will use it is not built.
+:mod:`rsd.training.vectorised` (seeds trained together, `rsd train --seeds`) stacks its seeds' networks with it.
 """
 
 from __future__ import annotations
