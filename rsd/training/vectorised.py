@@ -213,7 +213,8 @@ def _step(opt: torch.optim.Optimizer, loss: Tensor, params: Sequence[Tensor], cl
 #: The hidden activations of the stacked networks, in place: each acts on a layer's fresh output, and
 #: relu's and tanh's backward need only their result, so the values and gradients are those of torch.relu /
 #: torch.tanh (the single run's φ and Q, and its fp32 policy trunk) without allocating another [n, B, H]
-#: tensor per layer: 7 % less time per stacked step (RSD and METRA, N = 4, cpu preset, 1 thread).
+#: tensor per layer. Measured on the stacked step alone (cpu preset, N = 4, 1 thread, 6 interleaved rounds):
+#: RSD 14.1 → 13.2 and METRA 13.3 → 12.4 ms per seed per step.
 RELU, TANH = torch.relu_, torch.tanh_
 
 
@@ -571,9 +572,10 @@ def check_group(cfgs: Sequence[TrainConfig]) -> list[TrainConfig]:
     seeds = [c.seed for c in out]
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"each seed may appear once; got {seeds}")
-    first = config_mod.to_dict(dataclasses.replace(out[0], seed=0))
+    # The run folders' parent may differ (each seed has its own folder); everything else is trained together.
+    first = config_mod.to_dict(dataclasses.replace(out[0], seed=0, out=""))
     for cfg in out[1:]:
-        other = config_mod.to_dict(dataclasses.replace(cfg, seed=0))
+        other = config_mod.to_dict(dataclasses.replace(cfg, seed=0, out=""))
         differ = sorted(k for k in first if first[k] != other.get(k))
         if differ:
             raise ConfigError(f"seeds trained together must share every setting but the seed; seed {cfg.seed} "
