@@ -52,13 +52,15 @@ def test_a_vectorised_sweep_trains_resumes_and_skips(tmp_path, capsys):
     assert code == 0 and "6 skipped" in text
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--vectorize", "0"], "--vectorize must be between 1 and 64"),
-    (["--vectorize", "65"], "--vectorize must be between 1 and 64"),
-    (["--vectorize", "2", "--backend", "ray"], "--vectorize works with the local backend only"),
+@pytest.mark.parametrize("command, extra, message", [
+    ("sweep", ["--vectorize", "0"], "--vectorize must be between 1 and 64"),
+    ("sweep", ["--vectorize", "65"], "--vectorize must be between 1 and 64"),
+    ("sweep", ["--vectorize", "2", "--backend", "ray"], "--vectorize works with the local backend only"),
+    ("train", ["--seeds", "0-1", "--seed", "3"], "--seeds trains new runs"),
+    ("train", ["--seeds", "2-1"], "range '2-1' is empty"),
 ])
-def test_bad_vectorize_flags_are_refused(tmp_path, capsys, extra, message):
-    code = cli.main(["sweep", "--env", "pointmaze-large", "--method", "rsd", "--out", str(tmp_path / "runs"), *extra])
+def test_bad_flags_are_refused_before_anything_is_written(tmp_path, capsys, command, extra, message):
+    code = cli.main([command, "--env", "pointmaze-large", "--method", "rsd", "--out", str(tmp_path / "runs"), *extra])
     assert code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
@@ -75,17 +77,6 @@ def test_train_seeds_makes_one_folder_per_seed_and_resumes_them_together(tmp_pat
     assert cli.main(["train", "--resume", *map(str, folders), "--steps", str(6 * PER_EPOCH)]) == 0
     for folder in folders:
         assert read_metrics(folder)["epoch"].to_list() == list(range(6))
-
-
-@pytest.mark.parametrize("extra, message", [
-    (["--seeds", "0-1", "--seed", "3"], "--seeds trains new runs"),
-    (["--seeds", "2-1"], "range '2-1' is empty"),
-])
-def test_bad_seeds_flags_are_refused(tmp_path, capsys, extra, message):
-    code = cli.main(["train", "--env", "pointmaze-large", "--method", "rsd", "--out", str(tmp_path / "runs"), *extra])
-    assert code == 2
-    assert message in capsys.readouterr().err
-    assert not (tmp_path / "runs").exists()
 
 
 def test_resuming_runs_of_different_configurations_together_is_refused(tmp_path, capsys):

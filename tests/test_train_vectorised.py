@@ -3,7 +3,7 @@
 * Every method, after a few epochs, logs the metrics its single run logs (the stacked step is the single
   run's arithmetic; only the order of a batched product's sums differs, so to fp32 tolerance).
 * A seed's random streams do not depend on the seeds beside it: what it collects is bit-identical alone
-  and among others.
+  and among others, and its whole training is bit-identical among other seeds of the same number.
 * A group killed after a checkpoint resumes every seed exactly; seeds resumed from different epochs catch
   up and finish.
 * A seed whose loss goes NaN stops alone; the others finish.
@@ -92,6 +92,15 @@ def test_a_seeds_collection_does_not_depend_on_the_seeds_beside_it(tmp_path):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     other = _first_paths(train_seeds(_seeds(cfg, (4,), tmp_path / "other"), report=lambda line: None)[0])
     assert not np.array_equal(a["actions"], other["actions"])  # and the seed matters
+
+
+def test_a_seeds_training_does_not_depend_on_which_seeds_are_beside_it(tmp_path):
+    cfg = tiny_config(tmp_path, "rsd", epochs=4)
+    a = train_seeds(_seeds(cfg, (3, 1), tmp_path / "a"), report=lambda line: None)[0]
+    b = train_seeds(_seeds(cfg, (3, 8), tmp_path / "b"), report=lambda line: None)[0]
+    ca, cb = _columns(a), _columns(b)
+    for name in COMPARED:
+        assert ca[name] == cb[name], name
 
 
 @pytest.mark.parametrize("method", ["rsd", "diayn"])  # stacked, and per seed inside the group

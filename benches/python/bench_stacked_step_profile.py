@@ -22,7 +22,7 @@ from torch.profiler import ProfilerActivity, profile
 from rsd.agent import build_agent
 from rsd.batch import Batch
 from rsd.config import make_config, resolve
-from rsd.training.vectorised import SeedStream, StackedBatch, StackedPhi, StackedSAC
+from rsd.training.vectorised import SeedStream, StackedPhi, StackedSAC, stack_batches
 
 OBS, ACTION, SKILL = 4, 2, 2
 
@@ -50,7 +50,7 @@ def stacked_step(method: str, n: int, hidden: int, batch: int):
         batches.append(Batch(obs=torch.randn(batch, OBS, generator=g), next_obs=torch.randn(batch, OBS, generator=g),
                              actions=torch.rand(batch, ACTION, generator=g) * 2 - 1, skills=z / z.norm(dim=-1, keepdim=True),
                              s0=torch.randn(batch, OBS, generator=g), dones=torch.zeros(batch)))
-    b = StackedBatch.of(batches)
+    b = stack_batches(batches)
 
     def step() -> None:
         m, rewards = phi.step(b)

@@ -230,21 +230,10 @@ def _lr(opt: torch.optim.Optimizer) -> float:
     return float(opt.param_groups[0]["lr"])
 
 
-@dataclasses.dataclass(frozen=True)
-class StackedBatch:
-    """The seeds' minibatches stacked on a leading seed axis: ``obs`` ``[n, B, obs_dim]``, ``dones`` ``[n, B]``."""
-
-    obs: Tensor
-    next_obs: Tensor
-    actions: Tensor
-    skills: Tensor
-    s0: Tensor
-    dones: Tensor
-
-    @staticmethod
-    def of(batches: Sequence[Batch]) -> StackedBatch:
-        return StackedBatch(**{f.name: torch.stack([getattr(b, f.name) for b in batches])
-                               for f in dataclasses.fields(StackedBatch)})
+def stack_batches(batches: Sequence[Batch]) -> Batch:
+    """The seeds' minibatches as one `Batch` with a leading seed axis: ``obs`` ``[n, B, obs_dim]``, ``dones``
+    ``[n, B]``."""
+    return Batch(**{f.name: torch.stack([getattr(b, f.name) for b in batches]) for f in dataclasses.fields(Batch)})
 
 
 # ---------------------------------------------------------------- the stacked steps
@@ -294,7 +283,7 @@ class StackedSAC:
         action = torch.tanh(mean + noise * torch.exp(log_std))
         return action, tanh_log_prob_from_standard(noise, log_std, action)
 
-    def step(self, b: StackedBatch, rewards: Tensor, streams: Sequence[SeedStream]) -> dict[str, Tensor]:
+    def step(self, b: Batch, rewards: Tensor, streams: Sequence[SeedStream]) -> dict[str, Tensor]:
         x = torch.cat([b.obs, b.skills], dim=-1)
         x_next = torch.cat([b.next_obs, b.skills], dim=-1)
         alpha = self.log_alpha.detach().exp()[:, None]
@@ -360,7 +349,7 @@ class StackedPhi:
                                                 and not method.spectral_norm)
         return plain and stackable
 
-    def step(self, b: StackedBatch) -> tuple[dict[str, Tensor], Tensor]:
+    def step(self, b: Batch) -> tuple[dict[str, Tensor], Tensor]:
         """(metrics, each [n], as the methods name them; rewards [n, B] with the updated φ)."""
         n = b.obs.shape[1]
         cfg = self.cfg
@@ -441,7 +430,7 @@ class SeedGroup:
         for _ in range(cfg.grad_steps_per_epoch):
             with times.part("sample"):
                 batches = [Batch.from_numpy(t.buffer.sample(cfg.batch_size), t.device) for t in ts]
-                stacked = StackedBatch.of(batches)
+                stacked = stack_batches(batches)
             per_seed: list[dict[str, float]] = [{} for _ in members]
             tensors: dict[str, Tensor] = {}
             with times.part("representation"):
