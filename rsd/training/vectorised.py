@@ -413,7 +413,8 @@ class SeedGroup:
             cfg = ts[0].cfg
             phi = StackedPhi([t.method for t in ts]) if StackedPhi.supports(cfg, ts[0].method) else None
             sac = StackedSAC([t.agent for t in ts]) if StackedSAC.supports(cfg) else None
-            self._stacked[members] = (phi, sac)
+            # A member set that changed (a seed failed, the seeds behind caught up) is not used again.
+            self._stacked = {members: (phi, sac)}
         return self._stacked[members]
 
     def gradient_phase(self, members: tuple[int, ...], times: PartTimes) -> dict[int, dict[str, float]]:
@@ -539,9 +540,8 @@ class SeedGroup:
             if t.evaluated_now:
                 progress.summary(f"seed {t.cfg.seed}: {t.last_eval_summary}")
         for i in members:
-            if i in self.failed and not getattr(self.failed[i], "_reported", False):
+            if i in self.failed:  # it failed in this epoch: later epochs leave it out
                 report(f"seed {self.trainers[i].cfg.seed} stopped: {self.failed[i]}")
-                self.failed[i]._reported = True  # type: ignore[attr-defined]
 
 
 # ---------------------------------------------------------------- entry point
