@@ -14,7 +14,12 @@ if "MUJOCO_GL" not in _os.environ and not (_os.environ.get("DISPLAY") or _os.env
     _os.environ["MUJOCO_GL"] = "egl"
 
 from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer  # noqa: E402
+from rsd._gym_ids import register_gym_ids as _register_gym_ids  # noqa: E402
 from rsd._version import __version__  # noqa: E402
+
+# gymnasium.make("rsd/PointMazeLarge-v0") and the other built-in ids work after `import rsd`. This imports
+# Gymnasium (not MuJoCo: the entry points are strings, resolved when an env is first made).
+_register_gym_ids()
 
 __all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "load", "train"]
 

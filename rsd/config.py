@@ -510,7 +510,8 @@ def _user_env(name: str, modules: str = "") -> Any:
 
 
 def _check_user_env(cfg: TrainConfig) -> None:
-    """A user env must import, build with Box spaces and give a valid coverage at its first reset."""
+    """A user env must import, build with Box spaces and give a valid coverage at its first reset; its goals, when
+    the run evaluates them, must be states of the observation's size with finite coordinates."""
     spec = _user_env(cfg.env, cfg.env_import)
     from rsd.envs.registry import EnvError, make_user_env
 
@@ -518,7 +519,13 @@ def _check_user_env(cfg: TrainConfig) -> None:
         auto_value("skill_dim", cfg.method, cfg.env)  # a clear error when the registration gives none
     try:
         env = make_user_env(spec, 0, 1)
+        obs_size = int(env.observation_space.shape[0])
         env.close()
+        if cfg.eval_zero_shot and spec.goals is not None:
+            states, _ = spec.goal_list(0)
+            if states.shape[1] != obs_size:
+                raise EnvError(f"env {spec.name!r}: goals returned states of {states.shape[1]} values; its "
+                               f"observations have {obs_size}")
     except EnvError as err:
         raise ConfigError(str(err)) from None
 

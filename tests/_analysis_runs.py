@@ -34,10 +34,11 @@ def write_config(folder: Path, env: str, method: str, seed: int, *, preset: str 
 
 def metrics_rows(epochs: int, covers: Mapping[int, float], *, steps_per_epoch: int = STEPS_PER_EPOCH,
                  column: str = cover_column("authors"), method: str = "rsd") -> list[dict[str, Any]]:
-    """Rows like the trainer's: losses, counters, times; ``column`` = ``covers[epoch]`` on evaluation epochs."""
+    """Rows like the trainer's: losses, counters, times; ``column`` = ``covers[i]`` on the row of the i-th epoch
+    counted from 0 (its ``epoch`` says i + 1, the epochs trained)."""
     rows = []
     for epoch in range(epochs):
-        row: dict[str, Any] = {"epoch": epoch, "loss_phi": 0.5 / (epoch + 1), "loss_q": 1.0, "alpha": 0.01,
+        row: dict[str, Any] = {"epoch": epoch + 1, "loss_phi": 0.5 / (epoch + 1), "loss_q": 1.0, "alpha": 0.01,
                                "env_steps": (epoch + 1) * steps_per_epoch, "grad_steps": epoch * 10,
                                "buffer_size": (epoch + 1) * steps_per_epoch, "train_cover_coords": epoch + 1,
                                "time_epoch": 0.1, "wall_time": 0.1 * (epoch + 1)}

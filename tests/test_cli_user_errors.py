@@ -115,7 +115,7 @@ def test_a_full_or_read_only_disk_during_a_checkpoint_is_one_line_and_the_last_c
     monkeypatch.setattr(torch, "save", real_save)
     code, out, err = run_main(["train", "--resume", run], capsys)
     assert code == 0, err
-    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [0, 1, 2, 3]
+    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [1, 2, 3, 4]
 
 
 def test_analyze_warns_about_and_skips_a_table_that_fails_its_checksum(tmp_path, capsys):

@@ -60,6 +60,24 @@ def test_gymnasium_registration(name):
     env.close()
 
 
+def test_import_rsd_alone_registers_the_ids_without_loading_mujoco():
+    """In a fresh interpreter, `import rsd` is enough for gymnasium.make of a built-in id; MuJoCo loads only
+    when the env is made."""
+    import subprocess
+    import sys
+
+    code = ("import sys, rsd, gymnasium\n"
+            "assert 'mujoco' not in sys.modules and 'rsd.envs' not in sys.modules, 'imported too early'\n"
+            "print(sorted(i for i in gymnasium.registry if i.startswith('rsd/')))\n"
+            "env = gymnasium.make('rsd/PointMazeLarge-v0')\n"
+            "print(type(env.unwrapped).__name__, env.reset(seed=0)[0].shape)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    ids, made = done.stdout.strip().splitlines()
+    assert ids == str(sorted(gym_id(n) for n in ENV_NAMES))
+    assert made == "PointMazeEnv (4,)"
+
+
 @pytest.mark.parametrize("name", ["pointmaze-large", "antmaze-large"])
 def test_truncates_at_the_callers_limit_and_never_terminates(name):
     env = make_env(name, seed=0, max_episode_steps=25)

@@ -67,12 +67,12 @@ def check_output(code: int, err: str) -> None:
 def check_resumed(run: Path, before: pl.DataFrame, out: str) -> None:
     """A successful resume: every epoch present once, and the rows of the epochs its checkpoint holds unchanged."""
     after = pl.read_parquet(run / "metrics.parquet")
-    assert after["epoch"].to_list() == list(range(RESUMED_EPOCHS))
+    assert after["epoch"].to_list() == list(range(1, RESUMED_EPOCHS + 1))
     found = re.search(r"resuming .* from epoch (\d+)", out)
     assert found is not None, out
     held = min(int(found.group(1)), EPOCHS)
     cols = [c for c in before.columns if not c.startswith(("time_", "wall_time"))]
-    assert after.filter(pl.col("epoch") < held).select(cols).equals(before.filter(pl.col("epoch") < held).select(cols))
+    assert after.filter(pl.col("epoch") <= held).select(cols).equals(before.filter(pl.col("epoch") <= held).select(cols))
 
 
 def resume(run: Path, capsys) -> tuple[int, str, str]:
@@ -167,7 +167,7 @@ def test_sigkill_at_a_random_moment_then_resume_completes_the_run(tmp_path, dela
                              capture_output=True, text=True, timeout=600)
     check_output(resumed.returncode, resumed.stderr)
     assert resumed.returncode == 0, resumed.stderr
-    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == list(range(12))
+    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == list(range(1, 13))
     after = {p.name for p in list_checkpoints(run)}
     assert max(before, default="") <= max(after)
 

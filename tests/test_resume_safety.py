@@ -80,7 +80,7 @@ def test_restart_moves_the_old_run_aside_and_trains_from_epoch_0(run):
     assert len(discarded) == 1 and "moved" in out and str(discarded[0]) in out
     assert (discarded[0] / "metrics.parquet").read_bytes() == old_metrics
     assert sorted(p.name for p in (discarded[0] / "checkpoints").iterdir()) == ["epoch_000002", "epoch_000004"]
-    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [0, 1, 2, 3]
+    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [1, 2, 3, 4]
 
 
 def test_restart_needs_resume(tmp_path, capsys):
@@ -158,7 +158,7 @@ def test_a_truncated_file_behind_a_valid_manifest_falls_back_to_the_previous_che
     assert code == 0, out + err
     assert "skipping checkpoint" in out and "truncated" in out
     assert "resuming" in out and "from epoch 2" in out
-    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == list(range(8))
+    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == list(range(1, 9))
 
 
 def test_a_second_process_on_the_same_run_exits_2_naming_the_holder(run):

@@ -116,7 +116,7 @@ def test_a_run_reached_through_a_link_is_the_folder_named(world, tmp_path, capsy
     alias.symlink_to(run)
     code, _, err = run_main(["train", "--resume", alias, "--steps", 3 * 4 * 50], capsys)
     assert code == 0, err
-    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [0, 1, 2]
+    assert pl.read_parquet(run / "metrics.parquet")["epoch"].to_list() == [1, 2, 3]
     assert tree_state(outside) == {"precious.txt": hashlib.sha256(b"a user's file\n").hexdigest()}
 
 

@@ -88,26 +88,26 @@ def test_atomic_write_leaves_old_file_when_the_writer_fails(tmp_path):
 
 def test_metrics_round_trip_with_differing_keys(tmp_path):
     log = MetricsLog(tmp_path)
-    log.append({"epoch": 0, "env_steps": 4800})
-    log.append({"epoch": 1, "env_steps": 9600, "loss_q": np.float32(0.5), "alpha": torch.tensor(0.01)})
-    log.append({"epoch": 2, "env_steps": 14400, "cover": 12, "note": "eval"})
+    log.append({"epoch": 1, "env_steps": 4800})
+    log.append({"epoch": 2, "env_steps": 9600, "loss_q": np.float32(0.5), "alpha": torch.tensor(0.01)})
+    log.append({"epoch": 3, "env_steps": 14400, "cover": 12, "note": "eval"})
     parquet = pl.read_parquet(tmp_path / "metrics.parquet")
     csv = pl.read_csv(tmp_path / "metrics.csv")
     assert parquet.columns == ["epoch", "env_steps", "loss_q", "alpha", "cover", "note"]
-    assert parquet["epoch"].to_list() == [0, 1, 2]
+    assert parquet["epoch"].to_list() == [1, 2, 3]
     assert parquet["loss_q"].to_list() == [None, 0.5, None]
     assert parquet["alpha"][1] == pytest.approx(0.01)
     assert parquet["note"].to_list() == [None, None, "eval"]
     assert csv.columns == parquet.columns and csv["env_steps"].to_list() == [4800, 9600, 14400]
     # reopening (resume) restores the rows without the null padding
     assert MetricsLog(tmp_path).rows == log.rows
-    assert log.rows[0] == {"epoch": 0, "env_steps": 4800}
+    assert log.rows[0] == {"epoch": 1, "env_steps": 4800}
 
 
 def test_metrics_int_and_float_in_one_column_become_float(tmp_path):
     log = MetricsLog(tmp_path)
-    log.append({"epoch": 0, "x": 1})
-    log.append({"epoch": 1, "x": 2.5})
+    log.append({"epoch": 1, "x": 1})
+    log.append({"epoch": 2, "x": 2.5})
     assert pl.read_parquet(log.parquet_path)["x"].to_list() == [1.0, 2.5]
 
 
@@ -116,9 +116,11 @@ def test_metrics_rejects_bad_rows(tmp_path):
     with pytest.raises(ValueError, match="epoch"):
         log.append({"loss": 1.0})
     with pytest.raises(TypeError, match="scalar"):
-        log.append({"epoch": 0, "v": np.zeros(3)})
+        log.append({"epoch": 1, "v": np.zeros(3)})
     with pytest.raises(TypeError, match="must be an int"):
         log.append({"epoch": 1.5})
+    with pytest.raises(ValueError, match="from 1"):
+        log.append({"epoch": 0})
     log.append({"epoch": 3})
     with pytest.raises(ValueError, match="not after"):
         log.append({"epoch": 3})
@@ -126,7 +128,7 @@ def test_metrics_rejects_bad_rows(tmp_path):
 
 def test_metrics_rewrite_is_atomic(tmp_path, monkeypatch):
     log = MetricsLog(tmp_path)
-    log.append({"epoch": 0, "a": 1.0})
+    log.append({"epoch": 1, "a": 1.0})
     before = (tmp_path / "metrics.parquet").read_bytes()
 
     def broken_write_parquet(self, file, *a, **k):
@@ -135,22 +137,22 @@ def test_metrics_rewrite_is_atomic(tmp_path, monkeypatch):
 
     monkeypatch.setattr(pl.DataFrame, "write_parquet", broken_write_parquet)
     with pytest.raises(OSError):
-        log.append({"epoch": 1, "a": 2.0})
+        log.append({"epoch": 2, "a": 2.0})
     assert (tmp_path / "metrics.parquet").read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["metrics.csv", "metrics.csv.sha256", "metrics.parquet", "metrics.parquet.sha256"]
 
 
 def test_truncate_after(tmp_path):
     log = MetricsLog(tmp_path)
-    for e in range(6):
+    for e in range(1, 7):
         log.append({"epoch": e, "v": float(e)})
-    assert log.truncate_after(3) == 2
-    assert pl.read_parquet(log.parquet_path)["epoch"].to_list() == [0, 1, 2, 3]
-    assert pl.read_csv(log.csv_path)["epoch"].to_list() == [0, 1, 2, 3]
+    assert log.truncate_after(3) == 3
+    assert pl.read_parquet(log.parquet_path)["epoch"].to_list() == [1, 2, 3]
+    assert pl.read_csv(log.csv_path)["epoch"].to_list() == [1, 2, 3]
     reopened = MetricsLog(tmp_path)
     assert reopened.last_epoch() == 3
     reopened.append({"epoch": 4, "v": 40.0})
-    assert runlog.read_metrics(tmp_path)["v"].to_list() == [0.0, 1.0, 2.0, 3.0, 40.0]
+    assert runlog.read_metrics(tmp_path)["v"].to_list() == [1.0, 2.0, 3.0, 40.0]
     assert reopened.truncate_after(10) == 0
 
 
@@ -162,8 +164,24 @@ def test_corrupt_metrics_file_is_reported(tmp_path):
 
 def test_run_dir_metrics_log(tmp_path):
     run = RunDir.create(make_cfg(tmp_path), now=NOW)
-    run.metrics().append({"epoch": 0})
-    assert run.metrics().rows == [{"epoch": 0}]
+    run.metrics().append({"epoch": 1})
+    assert run.metrics().rows == [{"epoch": 1}]
+
+
+def test_metrics_written_before_the_convention_read_counted_from_one(tmp_path):
+    """A file that counted epochs from 0 (its first row says 0) reads shifted by one everywhere: MetricsLog (resume,
+    the library), read_metrics (pictures, sweeps) and rsd analyze; a file that counts from 1 reads as written."""
+    from rsd.analysis.load import _scan_metrics
+
+    for first, expected in ((0, [1, 2, 3]), (1, [1, 2, 3])):
+        folder = tmp_path / f"first{first}"
+        folder.mkdir()
+        frame = pl.DataFrame({"epoch": list(range(first, first + 3)), "env_steps": [800, 1600, 2400]})
+        runlog.write_parquet_checked(folder / "metrics.parquet", frame)
+        runlog.write_csv_checked(folder / "metrics.csv", frame)
+        assert [r["epoch"] for r in MetricsLog(folder).rows] == expected
+        assert runlog.read_metrics(folder)["epoch"].to_list() == expected
+        assert _scan_metrics(folder / "metrics.parquet", None).collect()["epoch"].to_list() == expected
 
 
 # ---------------------------------------------------------------- tensorboard

@@ -56,7 +56,7 @@ def test_two_jobs_then_a_longer_rerun_resumes_and_a_third_skips(tmp_path, capsys
     assert run_folders(out) == folders
     for folder in folders:
         metrics = pl.read_parquet(folder / "metrics.parquet")
-        assert metrics["epoch"].to_list() == list(range(6))
+        assert metrics["epoch"].to_list() == list(range(1, 7))
         # The first three rows are the ones the first sweep wrote (wall times included): kept, not retrained.
         assert metrics.head(3).select(first[folder].columns).equals(first[folder]), folder
         assert "resuming" in (folder / "train.log").read_text()

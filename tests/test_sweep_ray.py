@@ -28,7 +28,7 @@ def test_two_trials_on_a_local_ray_instance(tmp_path, capsys, monkeypatch):
     for folder in folders:
         run = RunDir.open(folder)
         assert run.config.out == str(out) and run.config.torch_threads == 1
-        assert pl.read_parquet(folder / "metrics.parquet")["epoch"].to_list() == [0, 1, 2]
+        assert pl.read_parquet(folder / "metrics.parquet")["epoch"].to_list() == [1, 2, 3]
         assert (folder / "train.log").read_text().startswith("rsd sweep: new run")
     assert list((out / ".ray").iterdir()), "Tune's experiment folder belongs under --out/.ray"
 

@@ -38,7 +38,7 @@ def test_a_vectorised_sweep_trains_resumes_and_skips(tmp_path, capsys):
     folders = run_folders(out)
     assert sorted(RunDir.open(f).config.seed for f in folders) == [0, 0, 1, 1, 2, 2]
     for folder in folders:
-        assert read_metrics(folder)["epoch"].to_list() == [0, 1, 2]
+        assert read_metrics(folder)["epoch"].to_list() == [1, 2, 3]
         assert (folder / "train.log").read_text().strip()
     together = [f for f in folders if "trained in one process with seeds 0, 1" in (f / "train.log").read_text()]
     assert len(together) == 2  # seed 1 of each method points at seed 0's log
@@ -47,7 +47,7 @@ def test_a_vectorised_sweep_trains_resumes_and_skips(tmp_path, capsys):
     assert code == 0, text
     assert "sweep: 6 ok (6 resumed)" in text
     for folder in run_folders(out):
-        assert read_metrics(folder)["epoch"].to_list() == list(range(6))
+        assert read_metrics(folder)["epoch"].to_list() == list(range(1, 7))
     code, text = _sweep(capsys, out, 6)
     assert code == 0 and "6 skipped" in text
 
@@ -76,7 +76,7 @@ def test_train_seeds_makes_one_folder_per_seed_and_resumes_them_together(tmp_pat
     assert all(f"run folder: {f}" in printed for f in folders)
     assert cli.main(["train", "--resume", *map(str, folders), "--steps", str(6 * PER_EPOCH)]) == 0
     for folder in folders:
-        assert read_metrics(folder)["epoch"].to_list() == list(range(6))
+        assert read_metrics(folder)["epoch"].to_list() == list(range(1, 7))
 
 
 def test_resuming_runs_of_different_configurations_together_is_refused(tmp_path, capsys):

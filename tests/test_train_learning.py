@@ -89,7 +89,7 @@ def trained(tmp_path_factory) -> dict[tuple[str, str, int], Path]:
 def _curves(run: Path) -> tuple[list[tuple[int, float]], float]:
     frame = pl.read_parquet(run / "metrics.parquet")
     cover = frame.select("epoch", "eval_cover_coords_authors").drop_nulls().rows()
-    reward = float(frame.filter(pl.col("epoch") >= EPOCHS - 10)["reward_mean"].mean())
+    reward = float(frame.filter(pl.col("epoch") > EPOCHS - 10)["reward_mean"].mean())
     return cover, reward
 
 

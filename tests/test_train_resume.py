@@ -95,7 +95,7 @@ def test_sigkill_mid_run_loses_at_most_the_epochs_since_the_checkpoint(tmp_path)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     assert "resuming" in resumed.stdout
     df = pl.read_parquet(run_dir / "metrics.parquet")
-    assert df["epoch"].to_list() == list(range(40))
+    assert df["epoch"].to_list() == list(range(1, 41))
     assert json.loads((run_dir / "config.json").read_text())["config"]["method"] == "rsd"
     # The killed-and-resumed run equals an uninterrupted one, epoch for epoch.
     uninterrupted = train(tiny_config(tmp_path / "clean", "rsd", epochs=40, checkpoint_every=3))

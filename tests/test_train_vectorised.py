@@ -220,7 +220,7 @@ def test_a_group_resumed_after_a_checkpoint_continues_exactly(tmp_path, method):
     assert resumed == first
     for a, b in zip(whole, resumed, strict=True):
         ca, cb = _columns(a), _columns(b)
-        assert cb["epoch"] == list(range(6))
+        assert cb["epoch"] == list(range(1, 7))
         for name in COMPARED:
             if name in ca:
                 assert cb[name] == ca[name], name
@@ -233,9 +233,9 @@ def test_seeds_resumed_from_different_epochs_catch_up(tmp_path):
     ahead = train_seeds(_seeds(cfg, (1,), tmp_path / "runs"), report=lambda line: None)[0]
     train_seeds(_seeds(cfg, (0, 1), tmp_path / "runs"), [behind, ahead], report=lambda line: None)
     alone = train_seeds(_seeds(cfg, (0,), tmp_path / "alone"), report=lambda line: None)[0]
-    assert _columns(behind)["epoch"] == list(range(6))
+    assert _columns(behind)["epoch"] == list(range(1, 7))
     assert _columns(behind)["loss_q"] == _columns(alone)["loss_q"]  # it trained its last 3 epochs alone
-    assert _columns(ahead)["epoch"] == list(range(6))
+    assert _columns(ahead)["epoch"] == list(range(1, 7))
 
 
 def test_a_diverging_seed_stops_alone(tmp_path, monkeypatch):
@@ -259,8 +259,8 @@ def test_a_diverging_seed_stops_alone(tmp_path, monkeypatch):
     assert list(failed) == [1]
     assert isinstance(failed[1], TrainingDiverged) and "non-finite q loss" in str(failed[1])
     assert any(line.startswith("seed 1 stopped") for line in lines)
-    assert _columns(paths[0])["epoch"] == list(range(5)) and _columns(paths[2])["epoch"] == list(range(5))
-    assert _columns(paths[1])["epoch"] == list(range(4))  # its last good checkpoint and rows are kept
+    assert _columns(paths[0])["epoch"] == list(range(1, 6)) and _columns(paths[2])["epoch"] == list(range(1, 6))
+    assert _columns(paths[1])["epoch"] == list(range(1, 5))  # its last good checkpoint and rows are kept
     assert list_checkpoints(paths[1])[-1].name == "epoch_000004"
     with pytest.raises(TrainingDiverged):
         train_seeds(_seeds(cfg, (1,), tmp_path / "again"), report=lines.append)

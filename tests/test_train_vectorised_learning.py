@@ -31,8 +31,8 @@ def test_metra_seeds_trained_together_learn_their_skill_objective(tmp_path):
     lines, failures = [], []
     for seed, run in enumerate(runs):
         frame = pl.read_parquet(run / "metrics.parquet")
-        assert frame["epoch"].to_list() == list(range(EPOCHS))
-        reward = float(frame.filter(pl.col("epoch") >= EPOCHS - 10)["reward_mean"].mean())
+        assert frame["epoch"].to_list() == list(range(1, EPOCHS + 1))
+        reward = float(frame.filter(pl.col("epoch") > EPOCHS - 10)["reward_mean"].mean())
         cover = frame["eval_cover_coords_authors"].drop_nulls().to_list()
         lines.append(f"seed {seed}: reward {reward:.4f}, CoverCoords {cover}")
         if reward <= REWARD_FLOOR:

@@ -56,8 +56,14 @@ def make_plane():
     return Plane()
 
 
+def plane_goals(seed):
+    """Six goal states (x, y, flag 1 as after a step) and where they lie."""
+    xy = np.random.default_rng(seed).uniform(-0.5, 0.5, (6, 2))
+    return np.concatenate([xy, np.ones((6, 1))], axis=1), xy
+
+
 rsd.envs.register("plane", make_plane, coverage=lambda obs, info: obs[:2], cell_size=0.5, skill_dim=2,
-                  max_path_length=20)
+                  max_path_length=20, goals=plane_goals, goal_threshold=0.3)
 '''
 
 SMALL = ["trajectories_per_epoch=4", "grad_steps_per_epoch=2", "min_buffer_size=40", "batch_size=16",
@@ -86,8 +92,9 @@ def rsd_cli(*args, cwd):
 def test_a_registered_env_trains_from_the_cli_then_evaluates_loads_and_resumes_in_new_processes(user_module, tmp_path):
     out = tmp_path / "runs"
     done = rsd_cli("train", "--env", "plane", "--import", "plane_envs", "--method", "metra", "--steps", 160,
-                   "--out", out, "--set", *SMALL, cwd=tmp_path)
+                   "--out", out, "--set", *SMALL, "eval_zero_shot=true", cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
+    assert "zero-shot evaluation skipped" not in done.stdout
     (run,) = out.iterdir()
     assert run.name.startswith("plane__metra__0__")
     stored = json.loads((run / "config.json").read_text())["config"]
@@ -95,9 +102,18 @@ def test_a_registered_env_trains_from_the_cli_then_evaluates_loads_and_resumes_i
         ("plane", "plane_envs", 20, 2)  # the registration's episode length and skill dimension
     metrics = pl.read_parquet(run / "metrics.parquet")
     assert metrics.height == 2 and metrics["eval_cover_coords_authors"].drop_nulls().min() >= 1
+    # Zero-shot goal reaching on the registration's goals, at each evaluation, for both METRA variants.
+    for variant in ("metra-d", "metra-f"):
+        ar = metrics[f"eval_ar_{variant}"].drop_nulls()
+        assert ar.len() == 2 and ((ar >= 0) & (ar <= 1)).all()
     done = rsd_cli("eval", run, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert pl.read_parquet(run / "eval.parquet").filter(pl.col("task") == "cover").height > 0
+    evals = pl.read_parquet(run / "eval.parquet")
+    assert evals.filter(pl.col("task") == "cover").height > 0
+    goals = evals.filter((pl.col("task") == "goal") & (pl.col("protocol") == "metra-d") & (pl.col("epoch") == 2))
+    expected = np.random.default_rng(0).uniform(-0.5, 0.5, (6, 2))  # plane_goals at the evaluation's goal seed
+    assert goals.height == 6
+    np.testing.assert_allclose(goals.select("goal_x", "goal_y").to_numpy(), expected)
     act = subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
         import numpy as np, rsd
         a = rsd.load({str(run)!r})
@@ -107,6 +123,29 @@ def test_a_registered_env_trains_from_the_cli_then_evaluates_loads_and_resumes_i
     done = rsd_cli("train", "--resume", run, "--steps", 240, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     assert pl.read_parquet(run / "metrics.parquet").height == 3
+
+
+def test_an_installed_package_offers_its_env_through_the_entry_point_group(user_module, tmp_path):
+    """A package whose metadata lists ``plane = plane_envs:make_plane`` under ``[rsd.envs]`` (as ``pip install``
+    writes it) is enough: no --import, the run folder needs none, and a new process finds the env again."""
+    dist = user_module / "plane_envs-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plane-envs\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[rsd.envs]\nplane = plane_envs:make_plane\n")
+    out = tmp_path / "runs"
+    done = rsd_cli("train", "--env", "plane", "--method", "metra", "--steps", 160, "--out", out, "--set", *SMALL,
+                   cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    (run,) = out.iterdir()
+    stored = json.loads((run / "config.json").read_text())["config"]
+    assert (stored["env"], stored["env_import"], stored["skill_dim"]) == ("plane", "", 2)  # the module's registration
+    done = rsd_cli("eval", run, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    (dist / "entry_points.txt").write_text("[rsd.envs]\nplane = plane_envs:no_such_thing\n")
+    sys.modules.pop("plane_envs", None)
+    unregister("plane")
+    with pytest.raises(EnvError, match="plane.*entry point 'plane_envs:no_such_thing'"):
+        rsd.envs.registry.lookup("plane")
 
 
 def test_a_module_callable_spec_trains_from_python_and_resumes_exactly(user_module, tmp_path):
@@ -186,11 +225,18 @@ def _raise():
     ("bad-shape", {"make": _Box, "coverage": lambda o, i: np.zeros(3)}, "must return 1 or 2 values"),
     ("bad-nan", {"make": _Box, "coverage": lambda o, i: np.array([np.nan, 0.0])}, "non-finite value"),
     ("bad-make", {"make": _raise}, "making it failed: RuntimeError: no licence server"),
+    ("bad-goal-size", {"make": _Box, "goals": lambda seed: (np.zeros((3, 5)), np.zeros((3, 2)))},
+     "goals returned states of 5 values; its observations have 2"),
+    ("bad-goal-shape", {"make": _Box, "goals": lambda seed: (np.zeros((3, 2)), np.zeros((4, 2)))},
+     r"goals must return states \[G, obs\] and coordinates"),
+    ("bad-goal-nan", {"make": _Box, "goals": lambda seed: (np.zeros((3, 2)), np.full((3, 2), np.nan))},
+     "goals returned a non-finite"),
+    ("bad-goal-raise", {"make": _Box, "goals": lambda seed: _raise()}, r"goals\(0\) failed: RuntimeError"),
 ])
 def test_a_bad_env_is_refused_before_a_run_folder_exists(tmp_path, name, kwargs, needle):
     register(name, **kwargs, skill_dim=2)
     try:
-        cfg = C.make_config("cpu", "metra", name, out=str(tmp_path / "runs"))
+        cfg = C.make_config("cpu", "metra", name, out=str(tmp_path / "runs"), eval_zero_shot=True)
         with pytest.raises(C.ConfigError, match=needle) as err:
             rsd.train(cfg)
         assert name in str(err.value)
@@ -210,6 +256,10 @@ def test_registration_mistakes_are_clear():
         register("ant", _Box)
     with pytest.raises(EnvError, match="cell_size"):
         register("cells", _Box, cell_size=0)
+    with pytest.raises(EnvError, match="goals must be callable"):
+        register("goals", _Box, goals=[(0.0, 0.0)])
+    with pytest.raises(EnvError, match="goal_threshold"):
+        register("goals", _Box, goals=lambda seed: None, goal_threshold=-1.0)
     with pytest.raises(C.ConfigError, match="give --set skill_dim=N"):
         register("nodim", _Box)
         try:

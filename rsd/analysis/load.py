@@ -25,6 +25,7 @@ from rsd.storage.results import (
     cover_column,
 )
 from rsd.storage.runfiles import RunFileError, read_json, verify
+from rsd.storage.runlog import LEGACY_FIRST_EPOCH
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -268,8 +269,11 @@ def _scan_metrics(file: Path, extra: Sequence[str] | None) -> pl.LazyFrame:
     frame = pl.scan_parquet(file)
     if extra is not None:
         frame = frame.select(cs.by_name(*CORE_METRICS, *_evaluation_columns(), *extra, require_all=False))
+    epoch = pl.col("epoch").cast(pl.Int64)
+    # Epochs counted from 1, as the trainer writes them; files that counted from 0 read shifted (legacy_epoch_shift).
     return frame.with_columns(
-        pl.col("epoch").cast(pl.Int64), pl.col("env_steps").cast(pl.Int64),
+        pl.when(epoch.first() == LEGACY_FIRST_EPOCH).then(epoch + 1).otherwise(epoch).alias("epoch"),
+        pl.col("env_steps").cast(pl.Int64),
         cs.by_name("wall_time", *_evaluation_columns(), require_all=False).cast(pl.Float64),
     )
 

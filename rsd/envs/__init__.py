@@ -12,8 +12,8 @@ kitchen            rsd/Kitchen-v0             39    7     D4RL's Franka kitchen,
 =================  =========================  ====  ====  ===========================================
 
 Every env is a continuing task (reward 0, never terminates), truncated after ``max_episode_steps``
-(300 by default), seeded by its own generator, and reports ``info["xy"]`` in the D4RL frame. Importing
-this package registers the Gymnasium ids, so ``gymnasium.make("rsd/AntMazeLarge-v0")`` works too.
+(300 by default), seeded by its own generator, and reports ``info["xy"]`` in the D4RL frame. ``import rsd``
+registers the Gymnasium ids, so ``gymnasium.make("rsd/AntMazeLarge-v0")`` works too.
 
 Any other Gymnasium env with ``Box`` spaces trains too: :func:`register` it (or name it ``module:callable``);
 :mod:`rsd.envs.registry` says what it needs.
@@ -25,6 +25,7 @@ from typing import Any
 
 import gymnasium
 
+from rsd._gym_ids import BUILTIN_ENVS, DEFAULT_MAX_EPISODE_STEPS, register_gym_ids
 from rsd.envs._base import D4RLFrameEnv
 from rsd.envs.registry import (
     EnvError,
@@ -45,16 +46,8 @@ from rsd.envs.maze import (
     zero_shot_goals,
 )
 
-DEFAULT_MAX_EPISODE_STEPS = 300
-
-#: name → (Gymnasium id, entry point, constructor kwargs)
-_REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
-    "pointmaze-large": ("rsd/PointMazeLarge-v0", "rsd.envs.pointmaze:PointMazeEnv", {}),
-    "antmaze-medium": ("rsd/AntMazeMedium-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "medium"}),
-    "antmaze-large": ("rsd/AntMazeLarge-v0", "rsd.envs.antmaze:AntMazeEnv", {"maze": "large"}),
-    "ant": ("rsd/Ant-v0", "rsd.envs.ant:AntEnv", {}),
-    "kitchen": ("rsd/Kitchen-v0", "rsd.envs.kitchen:KitchenEnv", {}),
-}
+#: name → (Gymnasium id, entry point, constructor kwargs): the built-in envs, registered by ``import rsd``
+_REGISTRY = BUILTIN_ENVS
 
 ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 reserve(ENV_NAMES)
@@ -137,11 +130,8 @@ def cell_size(name: str) -> float:
 
 
 def register_envs() -> None:
-    """Register the Gymnasium ids (idempotent; done on import)."""
-    for gid, entry_point, kwargs in _REGISTRY.values():
-        if gid not in gymnasium.registry:
-            gymnasium.register(gid, entry_point=entry_point, kwargs=kwargs,
-                               max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
+    """Register the built-in envs' Gymnasium ids (idempotent; ``import rsd`` does it)."""
+    register_gym_ids()
 
 
 def make_env(name: str, seed: int | None = None, max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS,
@@ -187,7 +177,6 @@ def make_env(name: str, seed: int | None = None, max_episode_steps: int = DEFAUL
                           **render_size, **env_kwargs)
 
 
-register_envs()
 
 __all__ = [
     "DEFAULT_MAX_EPISODE_STEPS",

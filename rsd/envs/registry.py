@@ -2,7 +2,8 @@
 by every method, from Python and from the command line (docs/envs.md, "Your own environment").
 
 An env is known by a name. It is one of the built-in envs (:data:`rsd.envs.ENV_NAMES`), a name given to
-:func:`register`, or a ``module:callable`` spec, which is imported and registered under that spec on first use.
+:func:`register`, a ``module:callable`` spec, which is imported and registered under that spec on first use, or a
+name an installed package offers through the ``rsd.envs`` entry-point group (:data:`ENTRY_POINT_GROUP`).
 A run folder records the name and the modules to import (``env`` and ``env_import`` in config.json), so
 ``rsd eval``, ``rsd video``, ``rsd.load`` and ``--resume`` rebuild the env in a new process without the script
 that trained it.
@@ -16,6 +17,7 @@ rescales the policy's actions from [-1, 1] to the env's action bounds, and refus
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import math
@@ -31,6 +33,8 @@ from numpy.typing import NDArray
 
 #: ``coverage(obs, info) -> array [k]`` (k = 1 or 2): the coordinates CoverCoords counts for one step.
 Coverage = Callable[[Any, dict[str, Any]], Any]
+#: ``goals(seed) -> (states [G, obs], coordinates [G, k])``: zero-shot goals and where each one lies.
+Goals = Callable[[int], tuple[Any, Any]]
 
 
 class EnvError(ValueError):
@@ -57,6 +61,38 @@ class EnvSpec:
     max_path_length: int | None = None
     #: The module that called :func:`register` ("__main__" for a script, which a new process cannot import).
     origin: str = ""
+    #: ``goals(seed) -> (states [G, obs], coordinates [G, k])``: goal states for zero-shot evaluation and the
+    #: coverage coordinates of each; None: zero-shot goal reaching is skipped on this env.
+    goals: Goals | None = None
+    #: A goal counts as reached within this distance of its coordinates (default: ``cell_size``).
+    goal_threshold: float | None = None
+
+    def goal_list(self, seed: int) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """The goals of ``goals(seed)``, checked: states [G, obs] (float32) and coordinates [G, 2] (a single
+        coordinate padded with 0, as ``info["xy"]`` is); EnvError naming the env for a wrong shape or NaN."""
+        if self.goals is None:
+            raise EnvError(f"env {self.name!r} has no goals (register it with goals=...)")
+        try:
+            states, coords = self.goals(seed)
+            states, coords = np.asarray(states, np.float32), np.asarray(coords, np.float64)
+        except Exception as err:
+            raise EnvError(f"env {self.name!r}: goals({seed}) failed: {type(err).__name__}: {err}") from err
+        if coords.ndim == 1:
+            coords = coords[:, None]
+        if states.ndim != 2 or coords.ndim != 2 or len(states) != len(coords) or not len(states) \
+                or coords.shape[1] not in (1, 2):
+            raise EnvError(f"env {self.name!r}: goals must return states [G, obs] and coordinates [G, 1 or 2] "
+                           f"with G >= 1; got shapes {states.shape} and {coords.shape}")
+        if not (np.isfinite(states).all() and np.isfinite(coords).all()):
+            raise EnvError(f"env {self.name!r}: goals returned a non-finite state or coordinate")
+        if coords.shape[1] == 1:
+            coords = np.concatenate([coords, np.zeros_like(coords)], axis=1)
+        return states, coords
+
+    @property
+    def threshold(self) -> float:
+        """The distance within which a goal counts as reached."""
+        return self.cell_size if self.goal_threshold is None else self.goal_threshold
 
     def build(self) -> gymnasium.Env[Any, Any]:
         try:
@@ -81,17 +117,18 @@ def reserve(names: tuple[str, ...]) -> None:
 
 
 def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, coverage: Coverage | None = None,
-             cell_size: float = 1.0, skill_dim: int | None = None,
-             max_path_length: int | None = None) -> EnvSpec:
+             cell_size: float = 1.0, skill_dim: int | None = None, max_path_length: int | None = None,
+             goals: Goals | None = None, goal_threshold: float | None = None) -> EnvSpec:
     """Make env ``name`` known to rsd (``rsd train --env NAME`` after ``--import`` of the registering module,
     ``make_config(..., env=NAME)``).
 
     ``make``: a callable returning a ``gymnasium.Env`` with 1-D ``Box`` observations and a ``Box`` action space
     with finite bounds, or a Gymnasium id. ``coverage(obs, info)``: the 1 or 2 coordinates CoverCoords counts
     (default: the first two observation values), counted in cells of side ``cell_size``. ``skill_dim``: what
-    ``skill_dim = 0`` (auto) means on this env. ``max_path_length``: the episode length presets use. Zero-shot
-    goal reaching is evaluated on the built-in mazes only (their goal lists); a registered env skips it.
-    A name that is already registered, or a built-in name, is refused."""
+    ``skill_dim = 0`` (auto) means on this env. ``max_path_length``: the episode length presets use.
+    ``goals(seed)``: goal states [G, obs] and their coverage coordinates [G, k] for zero-shot goal reaching (a
+    goal is reached within ``goal_threshold``, default ``cell_size``, of its coordinates); without it zero-shot
+    evaluation is skipped. A name that is already registered, or a built-in name, is refused."""
     if not isinstance(name, str) or not name.strip() or any(c in name for c in "/\\\n") or name != name.strip():
         raise EnvError(f"env name must be a non-empty string without slashes or surrounding spaces; got {name!r}")
     if name in _RESERVED:
@@ -105,11 +142,17 @@ def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, co
     if isinstance(cell_size, bool) or not isinstance(cell_size, (int, float)) or not math.isfinite(cell_size) \
             or cell_size <= 0:
         raise EnvError(f"env {name!r}: cell_size must be a finite number > 0, got {cell_size!r}")
+    if goals is not None and not callable(goals):
+        raise EnvError(f"env {name!r}: goals must be callable, got {type(goals).__name__}")
+    if goal_threshold is not None and (isinstance(goal_threshold, bool) or not isinstance(goal_threshold, (int, float))
+                                       or not math.isfinite(goal_threshold) or goal_threshold <= 0):
+        raise EnvError(f"env {name!r}: goal_threshold must be a finite number > 0, got {goal_threshold!r}")
     for field, value in (("skill_dim", skill_dim), ("max_path_length", max_path_length)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
             raise EnvError(f"env {name!r}: {field} must be a positive int or None, got {value!r}")
     origin = str(sys._getframe(1).f_globals.get("__name__", ""))
-    spec = EnvSpec(name, make, coverage or first_two, float(cell_size), skill_dim, max_path_length, origin)
+    spec = EnvSpec(name, make, coverage or first_two, float(cell_size), skill_dim, max_path_length, origin, goals,
+                   None if goal_threshold is None else float(goal_threshold))
     _REGISTERED[name] = spec
     return spec
 
@@ -144,7 +187,7 @@ def lookup(name: str) -> EnvSpec | None:
     if name in _REGISTERED:
         return _REGISTERED[name]
     if not is_spec(name):
-        return None
+        return _from_entry_point(name)
     module, _, attr = name.partition(":")
     try:
         target: Any = importlib.import_module(module)
@@ -159,6 +202,43 @@ def lookup(name: str) -> EnvSpec | None:
     if not callable(target):
         raise EnvError(f"env {name!r}: {name} is not callable")
     return register(name, target)
+
+
+#: The entry-point group through which an installed package offers envs: ``name = "module:attr"``, where
+#: ``attr`` is a ``make`` callable or a ready :class:`EnvSpec` (docs/envs.md, "Your own environment").
+ENTRY_POINT_GROUP = "rsd.envs"
+
+
+def _from_entry_point(name: str) -> EnvSpec | None:
+    """The env ``name`` an installed package offers through :data:`ENTRY_POINT_GROUP`, registered now; None when
+    no package offers it."""
+    if name in _RESERVED:
+        return None
+    from importlib.metadata import entry_points
+
+    found = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+    if not found:
+        return None
+    if len({ep.value for ep in found}) > 1:
+        raise EnvError(f"env {name!r} is offered by several installed packages ({', '.join(ep.value for ep in found)})"
+                       f"; uninstall all but one, or register it under another name")
+    entry = found[0]
+    try:
+        target = entry.load()
+    except Exception as err:
+        raise EnvError(f"env {name!r}: cannot load its entry point {entry.value!r} ({ENTRY_POINT_GROUP}): "
+                       f"{type(err).__name__}: {err}") from err
+    if name in _REGISTERED:  # importing the module registered it
+        return _REGISTERED[name]
+    if isinstance(target, EnvSpec):
+        spec = dataclasses.replace(target, name=name, origin=target.origin or entry.module)
+    elif callable(target):
+        spec = dataclasses.replace(register(name, target), origin=entry.module)
+    else:
+        raise EnvError(f"env {name!r}: its entry point {entry.value!r} ({ENTRY_POINT_GROUP}) is neither callable "
+                       f"nor an rsd.envs.EnvSpec")
+    _REGISTERED[name] = spec
+    return spec
 
 
 class CoverageInfo(gymnasium.Wrapper[NDArray[np.float32], NDArray[np.float32], Any, Any]):

@@ -25,7 +25,7 @@ from rsd.config import TrainConfig
 from rsd.envs.kitchen import TASKS as KITCHEN_TASKS
 from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
 from rsd.evaluation.kitchen import KitchenResult, evaluation_skills, kitchen_tasks
-from rsd.evaluation.zeroshot import THRESHOLDS, GoalResult, reach_goals, variants_for
+from rsd.evaluation.zeroshot import GoalResult, has_goals, reach_goals, variants_for
 from rsd.storage.results import (
     EVAL_FILE,
     EVAL_KEY,
@@ -104,8 +104,8 @@ def evaluation_seed(cfg: TrainConfig) -> int:
 
 def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalRequest, *, epoch: int, env_steps: int,
                    generator: Any = None) -> EvalOutcome:
-    """CoverCoords under each requested protocol and, on the mazes, zero-shot goals for each variant; on the
-    kitchen, the tasks completed instead."""
+    """CoverCoords under each requested protocol and, on an env with goals (the mazes, a registered env's
+    ``goals``), zero-shot goal reaching for each variant; on the kitchen, the tasks completed instead."""
     t = time.perf_counter()
     device = torch.device(cfg.device)
     if request.seed is None:
@@ -125,7 +125,7 @@ def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalReque
         if cfg.env == "kitchen":
             skills = evaluation_skills(method.skill_dim, discrete, method.prior_skills, request.seed)
             outcome.kitchen = kitchen_tasks(collector, agent.act, skills)
-        if request.zero_shot and cfg.env in THRESHOLDS:
+        if request.zero_shot and has_goals(cfg.env):
             for variant in variants_for(cfg.method):
                 outcome.goals.append(reach_goals(collector, agent, method, cfg.env, variant,
                                                  success_rule=request.success_rule,

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from rsd.envs import user_spec
 from rsd.envs.maze import zero_shot_goals
 from rsd.evaluation.cover import Rollouts, pad_rows, rollout
 from rsd.storage.results import GOAL_PROTOCOLS, SUCCESS_RULES
@@ -48,8 +49,35 @@ DADS_CANDIDATES = 1000
 _EPS = 1e-8
 
 
-def goal_envs() -> tuple[str, ...]:
-    return tuple(THRESHOLDS)
+@dataclass(frozen=True)
+class GoalList:
+    """An env's zero-shot goals: where each lies (``xy`` [G, 2], the coordinates ``info["xy"]`` reports), the
+    distance within which it counts as reached, and the goal states [G, obs] of a registered env (None on the
+    mazes, where s_g is s_0 with its xy replaced)."""
+
+    xy: NDArray[np.float64]
+    threshold: float
+    states: NDArray[np.float32] | None = None
+
+
+def goal_list(env: str, seed: int = 0) -> GoalList | None:
+    """The zero-shot goals of ``env``: a maze's fixed list (``rsd.envs.maze.zero_shot_goals``) or what a registered
+    env's ``goals(seed)`` returns; None for an env without goals."""
+    if env in THRESHOLDS:
+        return GoalList(zero_shot_goals(env, seed), THRESHOLDS[env])
+    spec = user_spec(env)
+    if spec is None or spec.goals is None:
+        return None
+    states, xy = spec.goal_list(seed)
+    return GoalList(xy, spec.threshold, states)
+
+
+def has_goals(env: str) -> bool:
+    """Whether zero-shot goal reaching is defined on ``env`` (without sampling its goals)."""
+    if env in THRESHOLDS:
+        return True
+    spec = user_spec(env)
+    return spec is not None and spec.goals is not None
 
 
 def variants_for(method: str) -> tuple[str, ...]:
@@ -70,9 +98,10 @@ def goal_states(s0: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
 
 
 def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tensor,
-                rng: np.random.Generator) -> torch.Tensor:
-    """The skill of ``variant`` (the table above) that steers from ``obs`` [B, obs] towards ``goals`` [B, 2]."""
-    s_g = goal_states(obs, goals)
+                rng: np.random.Generator, states: torch.Tensor | None = None) -> torch.Tensor:
+    """The skill of ``variant`` (the table above) that steers from ``obs`` [B, obs] towards ``goals`` [B, 2]; the
+    goal states are ``states`` [B, obs] where given (a registered env's), else s_0 with its xy replaced."""
+    s_g = goal_states(obs, goals) if states is None else states.to(obs.dtype)
     if variant in ("rsd", "diayn"):
         return method.represent(s_g).float()  # RSD: ψ(φ(s_g)); DIAYN: the mean of q(z | s_g)
     if variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
@@ -81,8 +110,11 @@ def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tenso
         b, d = obs.shape[0], method.skill_dim
         cand = torch.as_tensor(rng.standard_normal((DADS_CANDIDATES, d)).astype(np.float32), device=obs.device)
         rows = obs.repeat_interleave(DADS_CANDIDATES, dim=0)
-        step = method.skill_dynamics_mean(rows, cand.repeat(b, 1)).float()[:, :2].view(b, DADS_CANDIDATES, 2)
-        direction = _normalize(goals.to(obs.dtype) - obs[:, :2])
+        step = method.skill_dynamics_mean(rows, cand.repeat(b, 1)).float()
+        if states is None:  # the mazes: the predicted xy step against the goal's direction
+            step, direction = step[:, :2].view(b, DADS_CANDIDATES, 2), _normalize(goals.to(obs.dtype) - obs[:, :2])
+        else:  # a registered env: the predicted step of the whole state against s_g - s_0
+            step, direction = step.view(b, DADS_CANDIDATES, -1), _normalize(s_g.float() - obs.float())
         cosine = (_normalize(step) * direction[:, None, :]).sum(-1)
         return cand[cosine.argmax(dim=1)]
     raise ValueError(f"unknown zero-shot variant {variant!r}")
@@ -94,22 +126,26 @@ class GoalPolicy:
     The collector's own skills are ignored. ``dynamic`` variants recompute the skill every step.
     """
 
-    def __init__(self, agent: Any, method: Any, variant: str, goals: np.ndarray, seed: int = 0) -> None:
+    def __init__(self, agent: Any, method: Any, variant: str, goals: np.ndarray, seed: int = 0,
+                 states: np.ndarray | None = None) -> None:
         self.agent, self.method, self.variant = agent, method, variant
-        self.goals = torch.as_tensor(np.asarray(goals, np.float32), device=method.device)
         self.dynamic = variant.endswith("-d")
         self.rng = np.random.default_rng(seed)
+        self.reset(goals, states)
+
+    def reset(self, goals: np.ndarray, states: np.ndarray | None = None) -> None:
+        """New goals (xy [B, 2]) and, for a registered env, their states [B, obs]."""
+        device = self.method.device
+        self.goals = torch.as_tensor(np.asarray(goals, np.float32), device=device)
+        self.states = None if states is None else torch.as_tensor(np.asarray(states, np.float32), device=device)
         self.skills: torch.Tensor | None = None
         self.phi_goal: torch.Tensor | None = None
 
-    def reset(self, goals: np.ndarray) -> None:
-        self.goals = torch.as_tensor(np.asarray(goals, np.float32), device=self.method.device)
-        self.skills = self.phi_goal = None
-
     def _first_skills(self, s0: torch.Tensor) -> torch.Tensor:
         if self.variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
-            self.phi_goal = self.method.represent(goal_states(s0, self.goals)).float()
-        return goal_skills(self.method, self.variant, s0, self.goals, self.rng)
+            s_g = goal_states(s0, self.goals) if self.states is None else self.states.to(s0.dtype)
+            self.phi_goal = self.method.represent(s_g).float()
+        return goal_skills(self.method, self.variant, s0, self.goals, self.rng, self.states)
 
     def __call__(self, obs: torch.Tensor, skills: torch.Tensor, deterministic: bool) -> torch.Tensor:
         if self.skills is None:
@@ -166,19 +202,26 @@ def score(xy: np.ndarray, goals: np.ndarray, threshold: float, rule: str) -> tup
 def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant: str, *,
                 success_rule: str = "early-stop", deterministic: bool = False, goal_seed: int = 0,
                 seed: int = 0, goals: np.ndarray | None = None) -> GoalResult:
-    """Run one episode per goal of ``env``'s list (or ``goals``) with the skill of ``variant``."""
-    if env not in THRESHOLDS:
-        raise ValueError(f"zero-shot goals are defined for the mazes ({', '.join(THRESHOLDS)}), not {env!r}")
+    """Run one episode per goal of ``env``'s list (:func:`goal_list`; or the maze goals ``goals``) with the skill of
+    ``variant``."""
     if success_rule not in SUCCESS_RULES:
         raise ValueError(f"unknown success rule {success_rule!r}; valid: {', '.join(SUCCESS_RULES)}")
-    goal_xy = zero_shot_goals(env, goal_seed) if goals is None else np.asarray(goals, np.float64)
+    listed = goal_list(env, goal_seed)
+    if listed is None:
+        raise ValueError(f"zero-shot goals are defined for the mazes ({', '.join(THRESHOLDS)}) and for envs "
+                         f"registered with goals=..., not {env!r}")
+    if goals is not None:
+        if listed.states is not None:
+            raise ValueError(f"env {env!r}: its goals come from its registration; goals= is for the mazes")
+        listed = GoalList(np.asarray(goals, np.float64), listed.threshold)
+    goal_xy, states = listed.xy, listed.states
     b = collector.num_envs
     policy = GoalPolicy(agent, method, variant, goal_xy[:b], seed=seed)
     parts = []
     for start in range(0, len(goal_xy), b):
         chunk = goal_xy[start : start + b]
         take = len(chunk)
-        policy.reset(pad_rows(chunk, b))
+        policy.reset(pad_rows(chunk, b), None if states is None else pad_rows(states[start : start + b], b))
         # The collector's skills are ignored by GoalPolicy; zeros of the right shape satisfy its checks.
         dummy = np.zeros((b, method.skill_dim), np.float32)
         r = rollout(collector, policy, dummy, deterministic=deterministic)
@@ -187,7 +230,7 @@ def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant
         parts.append(Rollouts(skills=first[:take], obs=r.obs[:take], xy=r.xy[:take]))
     rollouts = Rollouts(skills=np.concatenate([p.skills for p in parts]), obs=np.concatenate([p.obs for p in parts]),
                         xy=np.concatenate([p.xy for p in parts]))
-    threshold = THRESHOLDS[env]
+    threshold = listed.threshold
     fd, success, arrival, final_xy = score(rollouts.xy, goal_xy, threshold, success_rule)
     return GoalResult(variant=variant, success_rule=success_rule, threshold=threshold, goals=goal_xy,
                       final_distance=fd, success=success, arrival_step=arrival, final_xy=final_xy,

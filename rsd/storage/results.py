@@ -15,7 +15,7 @@ Files of one run folder (see also `rsd.storage.runlog`)::
     discarded-TIME/    what `rsd train --resume RUN --restart` moved aside instead of overwriting
 
 metrics.parquet columns used by analysis
-    epoch (int, from 0), env_steps (int, after the epoch), wall_time (s since the run began),
+    epoch (int, epochs trained: the first epoch's row says 1), env_steps (int, after the epoch), wall_time (s since the run began),
     eval_cover_coords_authors / eval_cover_coords_metra (CoverCoords of the periodic evaluation, by
     protocol; null on epochs without evaluation), eval_fd_{variant} / eval_ar_{variant} (zero-shot FD and
     AR when the periodic evaluation runs goals, `eval_zero_shot`), and for RSD (null where not computed that epoch):

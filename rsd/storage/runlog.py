@@ -343,11 +343,24 @@ def _scalar(key: str, value: Any) -> bool | int | float | str | None:
     raise TypeError(f"metric {key!r} must be a scalar (bool, int, float, str or None); got {type(value).__name__}")
 
 
+#: A metrics file whose first row says epoch 0 counted epochs from 0 (written before the convention below); its
+#: readers, :class:`MetricsLog` (resume, the library) and ``rsd analyze``, add 1 to every row of such a file.
+LEGACY_FIRST_EPOCH = 0
+
+
+def legacy_epoch_shift(first_epoch: int) -> int:
+    """What to add to a metrics file's ``epoch`` column, given its first row's epoch (see LEGACY_FIRST_EPOCH)."""
+    return 1 if first_epoch == LEGACY_FIRST_EPOCH else 0
+
+
 class MetricsLog:
     """Rows of per-epoch metrics, mirrored to ``metrics.parquet`` and ``metrics.csv`` on every write.
 
-    Each row is a flat dict with an integer ``epoch``; rows may carry different keys (missing ones are
-    null). Integer and float values in one column become float.
+    Each row is a flat dict with an integer ``epoch``: the number of epochs trained when the row was written
+    (the first epoch's row says 1), the count that checkpoint names, ``eval.parquet`` and the console use. Rows
+    may carry different keys (missing ones are null). Integer and float values in one column become float.
+    Files written by rsd 0.1.0 before this convention counted from 0; they read shifted by one
+    (:func:`legacy_epoch_shift`), and a resumed run rewrites them in the one convention.
     """
 
     def __init__(self, folder: str | os.PathLike[str]):
@@ -369,7 +382,11 @@ class MetricsLog:
     def _read(parquet: Path) -> list[dict[str, Any]]:
         frame = read_parquet_checked(parquet)
         # Nulls were only padding for keys a row did not have.
-        return [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
+        rows = [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
+        shift = legacy_epoch_shift(rows[0]["epoch"]) if rows and "epoch" in rows[0] else 0
+        for row in rows:
+            row["epoch"] += shift
+        return rows
 
     @property
     def parquet_path(self) -> Path:
@@ -393,6 +410,8 @@ class MetricsLog:
         epoch = clean["epoch"]
         if not isinstance(epoch, int) or isinstance(epoch, bool):
             raise TypeError(f"metrics 'epoch' must be an int; got {row['epoch']!r}")
+        if epoch < 1:
+            raise ValueError(f"metrics 'epoch' counts the epochs trained, from 1; got {epoch}")
         last = self.last_epoch()
         if last is not None and epoch <= last:
             raise ValueError(f"metrics epoch {epoch} is not after the last logged epoch {last}")
@@ -429,8 +448,13 @@ class MetricsLog:
 
 
 def read_metrics(run_path: str | os.PathLike[str]) -> Any:
-    """The metrics of a run folder as a polars DataFrame."""
-    return read_parquet_checked(Path(run_path) / METRICS_PARQUET)
+    """The metrics of a run folder as a polars DataFrame, its epochs counted from 1 whatever convention wrote it."""
+    import polars as pl
+
+    frame = read_parquet_checked(Path(run_path) / METRICS_PARQUET)
+    if frame.height and "epoch" in frame.columns:
+        frame = frame.with_columns(pl.col("epoch") + legacy_epoch_shift(int(frame["epoch"][0])))
+    return frame
 
 
 # ---------------------------------------------------------------- TensorBoard

@@ -30,7 +30,7 @@ from rsd.batch import Batch
 from rsd.config import TrainConfig, buffer_obs_dtype, resolve, validate
 from rsd.envs import cell_size, make_env, user_spec
 from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
-from rsd.evaluation.zeroshot import THRESHOLDS
+from rsd.evaluation.zeroshot import has_goals
 from rsd.evaluation.run import store as store_evaluation
 from rsd.optim import deferred_metrics, metrics_to_host
 from rsd.seeds import (
@@ -234,7 +234,8 @@ class Trainer:
 
     def finish_row(self, row: dict[str, float], times: PartTimes) -> dict[str, float]:
         row.update(times.row())
-        row.update(epoch=self.epoch, env_steps=self.env_steps, grad_steps=self.grad_steps,
+        # The row of the epoch being finished, counted from 1: the count checkpoints and eval.parquet use.
+        row.update(epoch=self.epoch + 1, env_steps=self.env_steps, grad_steps=self.grad_steps,
                    buffer_size=len(self.buffer), train_cover_coords=self.train_coverage.count())
         return row
 
@@ -334,7 +335,7 @@ class Trainer:
             self.collector.close()
 
     def diverged(self, err: FloatingPointError) -> TrainingDiverged:
-        return TrainingDiverged(f"{err} at epoch {self.epoch} ({self.cfg.precision}); stopping. The last good "
+        return TrainingDiverged(f"{err} in epoch {self.epoch + 1} ({self.cfg.precision}); stopping. The last good "
                                 f"checkpoint is kept in {self.run_dir.checkpoints}")
 
     def end_epoch(self, row: dict[str, float], n_epochs: int, *, epoch_seconds: float, wall_seconds: float,
@@ -355,7 +356,7 @@ class Trainer:
         row["wall_time"] = self.wall_time = self.wall_time_before + wall_seconds + spent
         bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
         if bad:
-            raise TrainingDiverged(f"non-finite {bad[0]} at epoch {self.epoch - 1}; stopping. The last "
+            raise TrainingDiverged(f"non-finite {bad[0]} in epoch {self.epoch}; stopping. The last "
                                    f"good checkpoint is kept in {self.run_dir.checkpoints}")
         self.metrics.append(row, write=False)
         if tensorboard is not None:
@@ -408,8 +409,9 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
     """
     cfg = resolve(cfg)
     validate(cfg)
-    if cfg.eval_zero_shot and cfg.eval_every and cfg.env not in THRESHOLDS and cfg.env != "kitchen":
-        print(f"zero-shot evaluation skipped: env {cfg.env!r} has no goal list (the mazes have)")
+    if cfg.eval_zero_shot and cfg.eval_every and cfg.env != "kitchen" and not has_goals(cfg.env):
+        print(f"zero-shot evaluation skipped: env {cfg.env!r} has no goal list (the mazes have; register an env "
+              "with goals=... to add one)")
     spec = user_spec(cfg.env)
     if spec is not None and spec.origin == "__main__":
         print(f"note: env {cfg.env!r} was registered by the running script, which another process cannot import: "
@@ -474,7 +476,7 @@ def open_trainer(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool,
                     f"{run.path}: {', '.join(gone)} missing, though the run had them when {found.name} was written "
                     f"(deleted, or a table edited and its checksum removed?); nothing was changed")
             epoch = checkpoint_epoch(found)
-            logged = sum(1 for r in metrics.rows if r["epoch"] < epoch)
+            logged = sum(1 for r in metrics.rows if r["epoch"] <= epoch)
             if logged != epoch:
                 raise RunDirError(
                     f"{run.path / METRICS_FILE}: holds {logged} rows of the {epoch} epochs checkpoint {found.name} "
@@ -485,7 +487,7 @@ def open_trainer(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool,
         # dict copies each network's tensors onto its own device.
         state, buffer = load_checkpoint(found, run.config_hash, expected_config=cfg, map_location="cpu")
         trainer.load_state(state, buffer)
-        trainer.metrics.truncate_after(trainer.epoch - 1)  # rows of the epochs the checkpoint holds
+        trainer.metrics.truncate_after(trainer.epoch)  # rows of the epochs the checkpoint holds
         for name in (EVAL_FILE, POPULATION_FILE):  # evaluations after the checkpoint are redone
             drop_rows_after(run.path / name, trainer.epoch)
         print(f"resuming {run.path} from epoch {trainer.epoch}")

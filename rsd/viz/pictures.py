@@ -19,6 +19,7 @@ import torch
 
 from rsd.config import TrainConfig
 from rsd.storage.results import METRICS_FILE, PICTURES_DIR, POPULATION_FILE
+from rsd.storage.runlog import read_metrics
 from rsd.viz import plots
 
 #: At most this many epochs are drawn in population.png (evenly spread, the latest always included).
@@ -73,7 +74,7 @@ def _kitchen_picture(run_path: Path, out: Path, outcome: Any) -> Path:
     metrics = run_path / METRICS_FILE
     columns = [f"eval_kitchen_{t}" for t in TASKS]
     if metrics.exists():
-        frame = pl.read_parquet(metrics)
+        frame = read_metrics(run_path)
         if set(columns) <= set(frame.columns):
             frame = frame.filter((pl.col("epoch") < outcome.epoch) & pl.col(columns[0]).is_not_null())
             steps += frame["env_steps"].to_list()
@@ -101,7 +102,7 @@ def _population_pictures(run_path: Path, out: Path, cfg: TrainConfig, method: An
                                             title=f"RSD on {cfg.env}: P_z over training"))
     metrics = run_path / METRICS_FILE
     if metrics.exists():
-        frame = pl.read_parquet(metrics)
+        frame = read_metrics(run_path)
         if {"regret_mean", "population_entropy"} <= set(frame.columns):
             frame = frame.filter(pl.col("epoch") < outcome.epoch)
             spread = (frame["regret_std"].cast(pl.Float64).fill_null(np.nan).to_numpy()
