@@ -369,6 +369,19 @@ class Trainer:
             self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
 
 
+def native_cpu_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool | None:
+    """Whether this CPU computes bf16 in hardware (AVX-512 BF16 or AMX, from Linux's /proc/cpuinfo flags); None
+    where the OS does not say."""
+    try:
+        with open(cpuinfo, encoding="ascii", errors="replace") as f:
+            flags = next((line for line in f if line.startswith("flags")), "").split()
+    except OSError:
+        return None
+    if not flags:
+        return None
+    return "avx512_bf16" in flags or "amx_bf16" in flags
+
+
 def restore_cuda_rng(saved: Any, device: torch.device) -> None:
     """Restore the CUDA RNG state a checkpoint holds onto ``device``: one state (the run's GPU), or the list of
     every visible GPU's states that older checkpoints hold (the run's GPU's entry is taken). Nothing for a run
@@ -412,6 +425,9 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
     if cfg.eval_zero_shot and cfg.eval_every and cfg.env != "kitchen" and not has_goals(cfg.env):
         print(f"zero-shot evaluation skipped: env {cfg.env!r} has no goal list (the mazes have; register an env "
               "with goals=... to add one)")
+    if cfg.precision == "bf16" and torch.device(cfg.device).type == "cpu" and native_cpu_bf16() is False:
+        print("note: this CPU has no bf16 arithmetic (neither AVX-512 BF16 nor AMX), so --precision bf16 is emulated "
+              "and several times slower than fp32 here; fp32 is the faster choice on it (docs/precision.md)")
     spec = user_spec(cfg.env)
     if spec is not None and spec.origin == "__main__":
         print(f"note: env {cfg.env!r} was registered by the running script, which another process cannot import: "
