@@ -40,13 +40,16 @@ from rsd.storage.runlog import RunDir
 from rsd.sweep import SweepRun, run_local
 from rsd.training.collect import Collector
 
-EPOCHS = 40
+#: Epochs per precision. bf16 trains 20: on a CPU without bf16 arithmetic it is emulated (~12x slower than fp32,
+#: docs/precision.md), and 40 bf16 epochs took 32 of CI's minutes there.
+EPOCHS = {"fp32": 40, "bf16": 20}
 EVAL_EVERY = 10
 SEEDS = (0, 1, 2)
-#: (method, precision) → the seeds trained; bf16 runs one seed per method to keep CI's time in bounds.
-CASES = {("metra", "fp32"): SEEDS, ("rsd", "fp32"): SEEDS, ("metra", "bf16"): (0,), ("rsd", "bf16"): (0,)}
+#: (method, precision) → the seeds trained; bf16 runs one seed per method to keep CI's time in bounds. The bf16
+#: runs come first so that the two longest runs share the cores and the fp32 runs follow.
+CASES = {("metra", "bf16"): (0,), ("rsd", "bf16"): (0,), ("metra", "fp32"): SEEDS, ("rsd", "fp32"): SEEDS}
 #: mean reward_mean of the last 10 epochs that every seed must exceed (about half the weakest measured seed)
-REWARD_FLOOR = {"metra": 0.1, "rsd": 0.03}
+REWARD_FLOOR = {("metra", "fp32"): 0.1, ("rsd", "fp32"): 0.03, ("metra", "bf16"): TBD, ("rsd", "bf16"): TBD}
 #: "clearly above random": at least 40 % more cells than the uniform-random policy
 MARGIN = 1.4
 #: Single-seed CoverCoords at epochs 10, 20, … recorded when the test checked one exact run per case (2 torch
@@ -75,8 +78,8 @@ def trained(tmp_path_factory) -> dict[tuple[str, str, int], Path]:
     """Every (method, precision, seed) run, two at a time with one torch thread each."""
     out = tmp_path_factory.mktemp("learning")
     runs = [SweepRun(make_config("cpu", method, "pointmaze-large", out=str(out), precision=precision,
-                                 total_env_steps=EPOCHS * 4800, eval_every=EVAL_EVERY, checkpoint_every=EPOCHS,
-                                 torch_threads=1, seed=seed))
+                                 total_env_steps=EPOCHS[precision] * 4800, eval_every=EVAL_EVERY,
+                                 checkpoint_every=EPOCHS[precision], torch_threads=1, seed=seed))
             for (method, precision), seeds in CASES.items() for seed in seeds]
     folders = {}
     for result in run_local(runs, jobs=2):
@@ -86,10 +89,11 @@ def trained(tmp_path_factory) -> dict[tuple[str, str, int], Path]:
     return folders
 
 
-def _curves(run: Path) -> tuple[list[tuple[int, float]], float]:
+def _curves(run: Path, epochs: int) -> tuple[list[tuple[int, float]], float]:
     frame = pl.read_parquet(run / "metrics.parquet")
+    assert frame["epoch"].to_list() == list(range(1, epochs + 1))
     cover = frame.select("epoch", "eval_cover_coords_authors").drop_nulls().rows()
-    reward = float(frame.filter(pl.col("epoch") > EPOCHS - 10)["reward_mean"].mean())
+    reward = float(frame.filter(pl.col("epoch") > epochs - 10)["reward_mean"].mean())
     return cover, reward
 
 
@@ -97,14 +101,15 @@ def _curves(run: Path) -> tuple[list[tuple[int, float]], float]:
 @pytest.mark.parametrize("method, precision", list(CASES))
 def test_learns_its_skill_objective_on_every_seed(trained, random_cover, method, precision):
     lines, failures = [], []
+    epochs, floor = EPOCHS[precision], REWARD_FLOOR[(method, precision)]
     for seed in CASES[(method, precision)]:
-        cover, reward = _curves(trained[(method, precision, seed)])
-        assert len(cover) == EPOCHS // EVAL_EVERY
-        best_late = max(c for epoch, c in cover if epoch >= EPOCHS // 2)
+        cover, reward = _curves(trained[(method, precision, seed)], epochs)
+        assert [epoch for epoch, _ in cover] == list(range(EVAL_EVERY, epochs + 1, EVAL_EVERY))
+        best_late = max(c for epoch, c in cover if epoch >= epochs // 2)
         lines.append(f"seed {seed}: reward {reward:.4f}, CoverCoords {[int(c) for _, c in cover]} "
                      f"(best of the second half {best_late:g}, random {random_cover})")
-        if reward <= REWARD_FLOOR[method]:
-            failures.append(f"seed {seed}: mean reward of the last 10 epochs {reward:.4f} <= {REWARD_FLOOR[method]}")
+        if reward <= floor:
+            failures.append(f"seed {seed}: mean reward of the last 10 epochs {reward:.4f} <= {floor}")
         if method == "metra" and precision == "fp32" and best_late < MARGIN * random_cover:
             failures.append(f"seed {seed}: best CoverCoords of the second half {best_late:g} < "
                             f"{MARGIN} x random ({random_cover})")
