@@ -30,6 +30,7 @@ import typing
 from dataclasses import dataclass
 from typing import Any
 
+from rsd._gym_ids import BUILTIN_ENVS
 from rsd.storage.results import COVER_PROTOCOLS, SUCCESS_RULES
 
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
@@ -49,9 +50,8 @@ KITCHEN_CONTROLS: tuple[str, ...] = ("end_effector", "joint_velocity")
 PIXEL_ENVS: tuple[str, ...] = ("kitchen",)
 #: Features METRA's CNN encoder gives a 64×64 pixel observation (``rsd.nets.PixelEncoder``; a test checks it).
 PIXEL_FEATURES = 1536
-#: The environments `rsd.envs` registers (tests/test_config.py checks that the two agree). Listed here so that
-#: validating a config and building the CLI's help do not import gymnasium and mujoco.
-ENV_NAMES: tuple[str, ...] = ("pointmaze-large", "antmaze-medium", "antmaze-large", "ant", "kitchen")
+#: The built-in envs: the table rsd.envs registers (rsd._gym_ids), read without importing MuJoCo or the envs.
+ENV_NAMES: tuple[str, ...] = tuple(BUILTIN_ENVS)
 
 
 #: Seeds seed numpy, torch and the core's generators; all take 32 bits.

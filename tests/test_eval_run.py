@@ -125,3 +125,28 @@ def test_training_evaluation_equals_rsd_eval_on_the_same_checkpoint(tmp_path, ca
     logged = metrics.filter(pl.col("eval_cover_coords_authors").is_not_null())["eval_cover_coords_authors"].to_list()
     cells = {(x, y) for xs, ys in zip(again.filter(at)["cell_x"], again.filter(at)["cell_y"]) for x, y in zip(xs, ys)}
     assert logged[-1] == len(cells)
+
+
+def test_one_epoch_convention_across_metrics_evaluations_checkpoints_and_the_console(tmp_path, capsys):
+    """An epoch is counted the same way everywhere: the number of epochs trained. After epoch k the metrics row,
+    the evaluation rows (eval.parquet and the metrics' evaluation columns), the checkpoint folder and the console's
+    evaluation line all say k; `rsd analyze` reads the same numbers (docs/cli.md, "Run folders")."""
+    import polars as pl
+
+    from rsd.analysis import load_runs
+    from rsd.storage.checkpoint import list_checkpoints
+    from rsd.training.trainer import train
+    from tests._tiny_train import tiny_config
+
+    run = train(tiny_config(tmp_path, "metra", epochs=4, checkpoint_every=2, eval_every=2))
+    console = capsys.readouterr()
+    out = console.out + console.err
+    metrics = pl.read_parquet(run / "metrics.parquet")
+    assert metrics["epoch"].to_list() == [1, 2, 3, 4]
+    assert metrics["env_steps"].to_list() == [200, 400, 600, 800]  # the steps after each epoch (4 × 50 per epoch)
+    evaluated = metrics.filter(pl.col("eval_cover_coords_authors").is_not_null())["epoch"].to_list()
+    assert evaluated == [2, 4]
+    assert sorted(pl.read_parquet(run / "eval.parquet")["epoch"].unique().to_list()) == [2, 4]
+    assert [p.name for p in list_checkpoints(run)] == ["epoch_000002", "epoch_000004"]
+    assert "last evaluation: epoch 4 (800 env steps)" in out, out
+    assert load_runs([tmp_path]).metrics["epoch"].to_list() == [1, 2, 3, 4]
