@@ -7,11 +7,18 @@ two runs at a time; the runs of this test are those runs):
 
 * **The skill objective, every seed.** The mean intrinsic reward of the last 10 epochs (``reward_mean``, the
   reward SAC maximises: (φ(s′)−φ(s))·z for METRA, its ψ counterpart for RSD) must exceed ``REWARD_FLOOR``.
-  Measured over seeds 0-3 at epochs 30-39 (fp32): METRA 0.246 / 0.216 / 0.246 / 0.251 (floor 0.1), RSD 0.074 /
+  Measured over seeds 0-3 at epochs 31-40 (fp32): METRA 0.246 / 0.216 / 0.246 / 0.251 (floor 0.1), RSD 0.074 /
   0.074 / 0.066 / 0.081 (floor 0.03). With the reward's sign flipped in the trainer (a deliberately broken
   learner, run by hand) it is negative on every seed: METRA -0.030 / -0.010, RSD -0.003 / -0.0003.
+* **bf16 trains 20 epochs**, not 40: on a CPU without bf16 arithmetic (an AVX2-only AMD EPYC) bf16 is emulated
+  and a bf16 run of 20 epochs took 1,392-2,067 s beside another run, against ~70 s in fp32. Its floors, for
+  epochs 11-20, were measured on that CPU, seeds 0 / 1 in bf16 and 0-3 in fp32 (fp32 for scale; the band is
+  the same): METRA bf16 0.136 / 0.136, fp32 0.099 / 0.092 / 0.147 / 0.133 (floor 0.05, about half the weakest);
+  RSD bf16 0.018 / 0.039, fp32 0.020 / 0.026 / 0.052 (floor 0.008, under half the weakest, and above the
+  sign-flipped learner's values). A floor on a mean reward, not an exact value, holds on any CPU: rounding
+  changes a trajectory, not whether the objective is learned.
 * **METRA's coverage, every fp32 seed.** The best CoverCoords of the evaluations in the second half (epochs 20, 30,
-  40) must reach ``MARGIN`` × the random policy's. Measured, seeds 0-3: 39 / 47 / 57 / 39 against a bar of 32.2
+  40; before epochs were counted from 1 in metrics.parquet this selection held epochs 30 and 40 only) must reach ``MARGIN`` × the random policy's. Measured, seeds 0-3: 39 / 47 / 57 / 39 against a bar of 32.2
   (random: 23 cells). One evaluation scatters by several cells and coverage is not monotone in the epoch, so
   the best of the second half is tested rather than the last evaluation.
 * **RSD's coverage is recorded, not asserted.** At the cpu preset RSD's coverage within a CI budget is not yet
@@ -49,7 +56,8 @@ SEEDS = (0, 1, 2)
 #: runs come first so that the two longest runs share the cores and the fp32 runs follow.
 CASES = {("metra", "bf16"): (0,), ("rsd", "bf16"): (0,), ("metra", "fp32"): SEEDS, ("rsd", "fp32"): SEEDS}
 #: mean reward_mean of the last 10 epochs that every seed must exceed (about half the weakest measured seed)
-REWARD_FLOOR = {("metra", "fp32"): 0.1, ("rsd", "fp32"): 0.03, ("metra", "bf16"): TBD, ("rsd", "bf16"): TBD}
+REWARD_FLOOR = {("metra", "fp32"): 0.1, ("rsd", "fp32"): 0.03, ("metra", "bf16"): 0.05,
+               ("rsd", "bf16"): 0.008}
 #: "clearly above random": at least 40 % more cells than the uniform-random policy
 MARGIN = 1.4
 #: Single-seed CoverCoords at epochs 10, 20, … recorded when the test checked one exact run per case (2 torch
