@@ -14,7 +14,7 @@ two runs at a time; the runs of this test are those runs):
   and a bf16 run of 20 epochs took 1,392-2,067 s beside another run, against ~70 s in fp32. Its floors, for
   epochs 11-20, were measured on that CPU, seeds 0 / 1 in bf16 and 0-3 in fp32 (fp32 for scale; the band is
   the same): METRA bf16 0.136 / 0.136, fp32 0.099 / 0.092 / 0.147 / 0.133 (floor 0.05, about half the weakest);
-  RSD bf16 0.018 / 0.039, fp32 0.020 / 0.026 / 0.052 (floor 0.008, under half the weakest, and above the
+  RSD bf16 0.018 / 0.039, fp32 0.020 / 0.026 / 0.052 / 0.036 (floor 0.008, under half the weakest, and above the
   sign-flipped learner's values). A floor on a mean reward, not an exact value, holds on any CPU: rounding
   changes a trajectory, not whether the objective is learned.
 * **METRA's coverage, every fp32 seed.** The best CoverCoords of the evaluations in the second half (epochs 20, 30,
