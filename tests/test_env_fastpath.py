@@ -23,21 +23,24 @@ class ClosedLoopPolicy:
 
 
 def reference(name, seeds, policy, skills):
-    """One env at a time through gymnasium's env.step, with the same policy."""
-    obs_all, xy_all = [], []
-    for seed, z in zip(seeds, skills):
-        env = make_env(name, seed=seed, max_episode_steps=STEPS)
-        obs, info = env.reset()
-        trace, xys = [obs], [info["xy"]]
-        for _ in range(STEPS):
-            with torch.inference_mode():
-                a = policy(torch.from_numpy(obs)[None], torch.from_numpy(z)[None], True)[0].numpy()
-            obs, _, _, _, info = env.step(a)
-            trace.append(obs)
-            xys.append(info["xy"])
-        obs_all.append(np.stack(trace))
-        xy_all.append(np.stack(xys))
-    return np.stack(obs_all), np.stack(xy_all)
+    """Each env stepped through gymnasium's env.step, with the same policy.
+
+    The envs advance in lockstep so that the policy sees the same [B, ·] batch as in the collector: a matrix
+    product of one row and one of three rows may round differently (it did under torch 2.16 on an AVX2 CPU), and
+    this test is about the physics, not the policy's kernels.
+    """
+    envs = [make_env(name, seed=seed, max_episode_steps=STEPS) for seed in seeds]
+    first = [env.reset() for env in envs]
+    obs = np.stack([o for o, _ in first])
+    traces, xys = [obs], [np.stack([info["xy"] for _, info in first])]
+    for _ in range(STEPS):
+        with torch.inference_mode():
+            actions = policy(torch.from_numpy(obs), torch.from_numpy(skills), True).numpy()
+        steps = [env.step(a) for env, a in zip(envs, actions)]
+        obs = np.stack([o for o, *_ in steps])
+        traces.append(obs)
+        xys.append(np.stack([step[-1]["xy"] for step in steps]))
+    return np.stack(traces, axis=1), np.stack(xys, axis=1)
 
 
 BATCHABLE = [n for n in ENV_NAMES if n != "kitchen"]

@@ -29,7 +29,7 @@ def poison_rewards_from(epoch_call: int, monkeypatch) -> None:
 def test_nan_loss_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path, monkeypatch):
     cfg = tiny_config(tmp_path, "metra", epochs=8, checkpoint_every=2, grad_steps_per_epoch=2)
     poison_rewards_from(2 * 5, monkeypatch)  # NaN from the 6th epoch (index 5) on
-    with pytest.raises(TrainingDiverged, match=r"non-finite q loss.*epoch 5"):
+    with pytest.raises(TrainingDiverged, match=r"non-finite q loss in epoch 6 "):  # epochs count from 1
         train(cfg)
     run_dir = next((tmp_path / "runs").iterdir())
     assert [p.name for p in list_checkpoints(run_dir)][-1] == "epoch_000004"
