@@ -25,7 +25,7 @@ from rsd.storage.results import (
     cover_column,
 )
 from rsd.storage.runfiles import RunFileError, read_json, verify
-from rsd.storage.runlog import LEGACY_FIRST_EPOCH
+from rsd.storage.runlog import epochs_from_one
 
 #: Column naming the run in every frame of :class:`Runs` (the folder's path as found; unique per run).
 RUN_KEY = "path"
@@ -269,11 +269,8 @@ def _scan_metrics(file: Path, extra: Sequence[str] | None) -> pl.LazyFrame:
     frame = pl.scan_parquet(file)
     if extra is not None:
         frame = frame.select(cs.by_name(*CORE_METRICS, *_evaluation_columns(), *extra, require_all=False))
-    epoch = pl.col("epoch").cast(pl.Int64)
-    # Epochs counted from 1, as the trainer writes them; files that counted from 0 read shifted (legacy_epoch_shift).
     return frame.with_columns(
-        pl.when(epoch.first() == LEGACY_FIRST_EPOCH).then(epoch + 1).otherwise(epoch).alias("epoch"),
-        pl.col("env_steps").cast(pl.Int64),
+        epochs_from_one(), pl.col("env_steps").cast(pl.Int64),
         cs.by_name("wall_time", *_evaluation_columns(), require_all=False).cast(pl.Float64),
     )
 

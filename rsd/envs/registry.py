@@ -116,6 +116,11 @@ def reserve(names: tuple[str, ...]) -> None:
     _RESERVED.update(names)
 
 
+def _positive_number(value: Any) -> bool:
+    """A finite int or float > 0 (not a bool)."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
 def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, coverage: Coverage | None = None,
              cell_size: float = 1.0, skill_dim: int | None = None, max_path_length: int | None = None,
              goals: Goals | None = None, goal_threshold: float | None = None) -> EnvSpec:
@@ -139,13 +144,11 @@ def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, co
         raise EnvError(f"env {name!r}: make must be a callable or a Gymnasium id, got {type(make).__name__}")
     if coverage is not None and not callable(coverage):
         raise EnvError(f"env {name!r}: coverage must be callable, got {type(coverage).__name__}")
-    if isinstance(cell_size, bool) or not isinstance(cell_size, (int, float)) or not math.isfinite(cell_size) \
-            or cell_size <= 0:
+    if not _positive_number(cell_size):
         raise EnvError(f"env {name!r}: cell_size must be a finite number > 0, got {cell_size!r}")
     if goals is not None and not callable(goals):
         raise EnvError(f"env {name!r}: goals must be callable, got {type(goals).__name__}")
-    if goal_threshold is not None and (isinstance(goal_threshold, bool) or not isinstance(goal_threshold, (int, float))
-                                       or not math.isfinite(goal_threshold) or goal_threshold <= 0):
+    if goal_threshold is not None and not _positive_number(goal_threshold):
         raise EnvError(f"env {name!r}: goal_threshold must be a finite number > 0, got {goal_threshold!r}")
     for field, value in (("skill_dim", skill_dim), ("max_path_length", max_path_length)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):

@@ -90,8 +90,11 @@ def _normalize(x: torch.Tensor) -> torch.Tensor:
     return x / torch.linalg.vector_norm(x, dim=-1, keepdim=True).clamp_min(_EPS)
 
 
-def goal_states(s0: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
-    """s_g: s_0 with its first two coordinates (the D4RL xy) replaced by the goal."""
+def goal_states(s0: torch.Tensor, goals: torch.Tensor, states: torch.Tensor | None = None) -> torch.Tensor:
+    """s_g: the goal states ``states`` where given (a registered env's), else s_0 with its first two coordinates
+    (the D4RL xy) replaced by the goal."""
+    if states is not None:
+        return states.to(s0.dtype)
     s_g = s0.clone()
     s_g[:, :2] = goals.to(s0.dtype)
     return s_g
@@ -101,7 +104,7 @@ def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tenso
                 rng: np.random.Generator, states: torch.Tensor | None = None) -> torch.Tensor:
     """The skill of ``variant`` (the table above) that steers from ``obs`` [B, obs] towards ``goals`` [B, 2]; the
     goal states are ``states`` [B, obs] where given (a registered env's), else s_0 with its xy replaced."""
-    s_g = goal_states(obs, goals) if states is None else states.to(obs.dtype)
+    s_g = goal_states(obs, goals, states)
     if variant in ("rsd", "diayn"):
         return method.represent(s_g).float()  # RSD: ψ(φ(s_g)); DIAYN: the mean of q(z | s_g)
     if variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
@@ -143,8 +146,7 @@ class GoalPolicy:
 
     def _first_skills(self, s0: torch.Tensor) -> torch.Tensor:
         if self.variant in ("metra-f", "lsd-f", "metra-d", "lsd-d"):
-            s_g = goal_states(s0, self.goals) if self.states is None else self.states.to(s0.dtype)
-            self.phi_goal = self.method.represent(s_g).float()
+            self.phi_goal = self.method.represent(goal_states(s0, self.goals, self.states)).float()
         return goal_skills(self.method, self.variant, s0, self.goals, self.rng, self.states)
 
     def __call__(self, obs: torch.Tensor, skills: torch.Tensor, deterministic: bool) -> torch.Tensor:

@@ -344,13 +344,18 @@ def _scalar(key: str, value: Any) -> bool | int | float | str | None:
 
 
 #: A metrics file whose first row says epoch 0 counted epochs from 0 (written before the convention below); its
-#: readers, :class:`MetricsLog` (resume, the library) and ``rsd analyze``, add 1 to every row of such a file.
+#: readers, :class:`MetricsLog` (resume, the library), :func:`read_metrics` and ``rsd analyze``, add 1 to every
+#: row of such a file (:func:`epochs_from_one`).
 LEGACY_FIRST_EPOCH = 0
 
 
-def legacy_epoch_shift(first_epoch: int) -> int:
-    """What to add to a metrics file's ``epoch`` column, given its first row's epoch (see LEGACY_FIRST_EPOCH)."""
-    return 1 if first_epoch == LEGACY_FIRST_EPOCH else 0
+def epochs_from_one() -> Any:
+    """The ``epoch`` column as a polars expression counting epochs trained from 1, whatever convention wrote the
+    file: shifted by one where its first row says :data:`LEGACY_FIRST_EPOCH`. The one rule every reader applies."""
+    import polars as pl
+
+    epoch = pl.col("epoch").cast(pl.Int64)
+    return pl.when(epoch.first() == LEGACY_FIRST_EPOCH).then(epoch + 1).otherwise(epoch).alias("epoch")
 
 
 class MetricsLog:
@@ -360,7 +365,7 @@ class MetricsLog:
     (the first epoch's row says 1), the count that checkpoint names, ``eval.parquet`` and the console use. Rows
     may carry different keys (missing ones are null). Integer and float values in one column become float.
     Files written by rsd 0.1.0 before this convention counted from 0; they read shifted by one
-    (:func:`legacy_epoch_shift`), and a resumed run rewrites them in the one convention.
+    (:func:`epochs_from_one`), and a resumed run rewrites them in the one convention.
     """
 
     def __init__(self, folder: str | os.PathLike[str]):
@@ -381,12 +386,10 @@ class MetricsLog:
     @staticmethod
     def _read(parquet: Path) -> list[dict[str, Any]]:
         frame = read_parquet_checked(parquet)
+        if "epoch" in frame.columns:
+            frame = frame.with_columns(epochs_from_one())
         # Nulls were only padding for keys a row did not have.
-        rows = [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
-        shift = legacy_epoch_shift(rows[0]["epoch"]) if rows and "epoch" in rows[0] else 0
-        for row in rows:
-            row["epoch"] += shift
-        return rows
+        return [{k: v for k, v in row.items() if v is not None} for row in frame.iter_rows(named=True)]
 
     @property
     def parquet_path(self) -> Path:
@@ -449,12 +452,8 @@ class MetricsLog:
 
 def read_metrics(run_path: str | os.PathLike[str]) -> Any:
     """The metrics of a run folder as a polars DataFrame, its epochs counted from 1 whatever convention wrote it."""
-    import polars as pl
-
     frame = read_parquet_checked(Path(run_path) / METRICS_PARQUET)
-    if frame.height and "epoch" in frame.columns:
-        frame = frame.with_columns(pl.col("epoch") + legacy_epoch_shift(int(frame["epoch"][0])))
-    return frame
+    return frame.with_columns(epochs_from_one()) if "epoch" in frame.columns else frame
 
 
 # ---------------------------------------------------------------- TensorBoard
