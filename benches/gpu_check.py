@@ -7,7 +7,7 @@ Each line reads ``ok`` or ``FAIL``, the check's name, what it measured and its s
 number of failed checks (0: the path works). The checks:
 
 * ``train/METHOD/PRECISION``: a tiny run of each method trains on the device in fp32 and bf16, every logged
-  loss finite.
+  loss finite; ``train/metra/compiled`` the same with ``compile_mode=default`` (``torch.compile``).
 * ``resume``: a METRA run trained 4 epochs at once and one trained 2 + 2 epochs with a resume in between log
   the same metrics (bit for bit on the CPU; on a GPU within 1e-3 relative, as cuBLAS may pick other kernels).
 * ``seeds``: two seeds trained together (``rsd train --seeds``) on the device.
@@ -18,7 +18,13 @@ number of failed checks (0: the path works). The checks:
   both sides run on the CPU, which checks the check).
 * ``step/PRECISION``: milliseconds per gradient step (representation + SAC) of METRA at the paper's size (2×1024,
   minibatch 1024; ``--tiny``: 2×32, minibatch 64) in fp32, TF32 (CUDA only) and bf16, the median of 20 timed
-  steps after 5 warm-up steps, with a device synchronisation around each.
+  steps after 5 warm-up steps, with a device synchronisation around each; ``step/fp32/compiled`` with the
+  networks compiled (``compile_mode=default``), and on CUDA ``step/fp32/cuda-graphs`` with
+  ``compile_mode=reduce-overhead`` (CUDA graphs). The warm-up steps hold the compilation.
+* ``h2d/minibatch``: microseconds to put a sampled minibatch on the device, six copies from pageable memory
+  against the one packed pinned copy training uses on CUDA.
+* ``collect/threads``: env steps/s of the batched collector on antmaze-large at 1, 2, 4, … MuJoCo threads up to
+  the usable cores, beside the default thread count (one per env up to the cores).
 """
 
 from __future__ import annotations
@@ -78,8 +84,8 @@ def losses(run: Path) -> dict[str, list[float]]:
     return {c: frame[c].to_list() for c in frame.columns if c.startswith("loss_")}
 
 
-def check_train(method: str, precision: str, out: Path, device: str) -> str:
-    run = train(tiny(method, out, device, precision=precision))
+def check_train(method: str, precision: str, out: Path, device: str, compile_mode: str = "") -> str:
+    run = train(tiny(method, out, device, precision=precision, compile_mode=compile_mode))
     values = [v for col in losses(run).values() for v in col if v is not None]
     if not values or not all(math.isfinite(v) for v in values):
         raise AssertionError(f"non-finite or missing losses in {run}")
@@ -161,9 +167,10 @@ def check_agreement(method: str, device: str) -> str:
     return f"CPU and {device} agree within {worst:.1e}" + (" (the device is the CPU)" if device == "cpu" else "")
 
 
-def ms_per_step(device: str, precision: str, tiny_sizes: bool, tf32: bool = False) -> str:
+def ms_per_step(device: str, precision: str, tiny_sizes: bool, tf32: bool = False, compile_mode: str = "") -> str:
     sizes = dict(hidden_dim=32, batch_size=64) if tiny_sizes else {}
-    cfg = resolve(make_config("paper", "metra", "antmaze-large", precision=precision, device=device, **sizes))
+    cfg = resolve(make_config("paper", "metra", "antmaze-large", precision=precision, device=device,
+                              compile_mode=compile_mode, **sizes))
     if device.startswith("cuda"):
         torch.backends.cuda.matmul.allow_tf32 = tf32
         torch.backends.cudnn.allow_tf32 = tf32
@@ -186,8 +193,65 @@ def ms_per_step(device: str, precision: str, tiny_sizes: bool, tf32: bool = Fals
             times.append(time.perf_counter() - t0)
     if device.startswith("cuda"):
         torch.backends.cuda.matmul.allow_tf32 = False
+    compiled = f", compile_mode={compile_mode}" if compile_mode else ""
     return f"{statistics.median(times) * 1e3:.2f} ms per gradient step ({cfg.hidden_layers}×{cfg.hidden_dim}, " \
-           f"minibatch {cfg.batch_size}, median of {len(times)})"
+           f"minibatch {cfg.batch_size}{compiled}, median of {len(times)})"
+
+
+def h2d_copies(device: str, tiny_sizes: bool) -> str:
+    """Microseconds to put one sampled minibatch (antmaze sizes; 1024 rows, ``--tiny`` 64) on the device: six
+    copies from pageable memory against one copy from a packed pinned buffer (``Batch.from_numpy``'s default
+    on CUDA), the median of 50 after 5 warm-up copies, synchronised."""
+    from rsd._core import TransitionBuffer
+
+    n = 64 if tiny_sizes else 1024
+    buffer = TransitionBuffer(100_000, 29, 8, 4)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        obs = rng.standard_normal((16, 300, 29)).astype(np.float32)
+        dones = np.zeros((16, 300), np.float32)
+        dones[:, -1] = 1.0
+        buffer.add_paths(obs, obs, rng.uniform(-1, 1, (16, 300, 8)).astype(np.float32),
+                         rng.standard_normal((16, 4)).astype(np.float32), dones)
+
+    def median_us(staged: bool) -> float:
+        times = []
+        for i in range(55):
+            sample = buffer.sample(n)
+            if device.startswith("cuda"):
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            Batch.from_numpy(sample, device, staged=staged)
+            if device.startswith("cuda"):
+                torch.cuda.synchronize()
+            if i >= 5:
+                times.append(time.perf_counter() - t0)
+        return statistics.median(times) * 1e6
+
+    plain, staged = median_us(False), median_us(True)
+    packed = "one packed pinned copy" if device.startswith("cuda") else "one packed copy (pinned on CUDA only)"
+    return f"{n}-row minibatch to {device}: six pageable copies {plain:.0f} µs, {packed} {staged:.0f} µs"
+
+
+def collect_threads(tiny_sizes: bool) -> str:
+    """Env steps/s of the batched MuJoCo collector on antmaze-large (16 envs, uniform-random actions) at 1, 2, 4,
+    … MuJoCo threads up to the usable cores: how collection scales on this machine, against the default."""
+    from rsd.cli.smoke import UniformRandomPolicy
+    from rsd.training.collect import Collector, default_threads, usable_cores
+
+    steps = 20 if tiny_sizes else 300
+    counts = [n for n in (1, 2, 4, 8, 16, 32, 64) if n <= usable_cores()]
+    rates = []
+    skills = np.zeros((16, 4), np.float32)
+    for n in counts:
+        with Collector.make("antmaze-large", 16, seed=0, threads=n, max_episode_steps=steps) as collector:
+            policy = UniformRandomPolicy(collector.action_dim, seed=0)
+            collector.collect(policy, skills)  # warm-up
+            t0 = time.perf_counter()
+            collector.collect(policy, skills)
+            rates.append(16 * steps / (time.perf_counter() - t0))
+    table = ", ".join(f"{n}: {r:,.0f}" for n, r in zip(counts, rates))
+    return f"env steps/s by MuJoCo threads {table} (default here: {default_threads('antmaze-large')})"
 
 
 def main() -> int:
@@ -211,6 +275,8 @@ def main() -> int:
             for precision in ("fp32", "bf16"):
                 checks.run(f"train/{method}/{precision}",
                            lambda m=method, pr=precision: check_train(m, pr, root / f"{m}-{pr}", device))
+        checks.run("train/metra/compiled",
+                   lambda: check_train("metra", "fp32", root / "compiled", device, compile_mode="default"))
         checks.run("resume", lambda: check_resume(root / "resume", device))
         checks.run("seeds", lambda: check_seeds(root / "seeds", device))
         run = train(tiny("rsd", root / "served", device))
@@ -223,6 +289,12 @@ def main() -> int:
         if device.startswith("cuda"):
             checks.run("step/tf32", lambda: ms_per_step(device, "fp32", args.tiny, tf32=True))
         checks.run("step/bf16", lambda: ms_per_step(device, "bf16", args.tiny))
+        checks.run("collect/threads", lambda: collect_threads(args.tiny))
+        checks.run("h2d/minibatch", lambda: h2d_copies(device, args.tiny))
+        checks.run("step/fp32/compiled", lambda: ms_per_step(device, "fp32", args.tiny, compile_mode="default"))
+        if device.startswith("cuda"):  # CUDA graphs: the launch-bound step replayed as one graph
+            checks.run("step/fp32/cuda-graphs",
+                       lambda: ms_per_step(device, "fp32", args.tiny, compile_mode="reduce-overhead"))
     print(f"{checks.failed} failed" if checks.failed else "all checks passed")
     return checks.failed
 

@@ -39,6 +39,7 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     draws from torch's RNG: a run's initial weights depend on it.
     """
     from rsd.methods import make_method
+    from rsd.nets import compile_networks
     from rsd.methods.discrete_generator import DiscreteSkillGenerator
     from rsd.methods.generator import SkillGenerator
     from rsd.sac import SAC
@@ -50,6 +51,7 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     if cfg.method == "rsd":
         kind = DiscreteSkillGenerator if cfg.skill_type == "discrete" else SkillGenerator
         generator = kind(cfg, cfg.skill_dim, stream_seed(cfg.seed, GENERATOR_STREAM), device)
+    compile_networks([*method.modules.values(), sac.policy, sac.q, sac.q_target], cfg.compile_mode)
     return method, sac, generator
 
 
@@ -110,7 +112,9 @@ class Agent:
         self.env_steps = int(state["env_steps"])
         self.obs_dim, self.action_dim, self.skill_dim = obs_dim, action_dim, cfg.skill_dim
         self.device = torch.device(cfg.device)
-        self.method, self.sac, self.generator = build_agent(cfg, obs_dim, action_dim, self.device)
+        # Acting and evaluating run eager: compile_mode is for the gradient steps of training.
+        self.method, self.sac, self.generator = build_agent(dataclasses.replace(cfg, compile_mode=""), obs_dim,
+                                                            action_dim, self.device)
         try:
             self.method.load_state_dict(state["method"])
             self.sac.load_state_dict(state["agent"])

@@ -65,10 +65,13 @@ MAX_INT = 2**53
 #: own replay buffer and envs in memory.
 MAX_SEEDS_PER_PROCESS = 64
 
+#: ``compile_mode`` values: eager (empty), or a ``torch.compile`` mode.
+COMPILE_MODES: tuple[str, ...] = ("", "default", "reduce-overhead", "max-autotune")
+
 #: Fields that may change between a run and its resumption; every other field enters :func:`config_hash`.
 RESUME_MUTABLE_FIELDS: frozenset[str] = frozenset(
     {"total_env_steps", "out", "device", "tensorboard", "checkpoint_every", "eval_every", "torch_threads",
-     "eval_protocols", "eval_zero_shot", "eval_success_rule", "eval_pictures"}
+     "eval_protocols", "eval_zero_shot", "eval_success_rule", "eval_pictures", "compile_mode"}
 )
 
 #: One epoch of the cpu preset on pointmaze at 2×256 / batch 256 costs about 2.5 s on the 2-core
@@ -136,6 +139,11 @@ class TrainConfig:
     )
     eval_pictures: bool = _f(False, "the periodic evaluation also draws its pictures into pictures/", "run")
     torch_threads: int = _f(0, "torch.set_num_threads value; 0 = torch's default", "run")
+    compile_mode: str = _f(
+        "", "torch.compile the networks for the gradient steps: empty = eager; default | reduce-overhead (CUDA "
+        "graphs on a GPU) | max-autotune. Single runs only (not --seeds groups); the same arithmetic up to rounding "
+        "(docs/precision.md, \"A compiled step\")", "run"
+    )
 
     # --- rollouts ---
     max_path_length: int = _f(300, "T: steps per trajectory, every path exactly T long (docs/reference.md §3)", "rollouts")
@@ -259,6 +267,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "baseline_settings": BASELINE_SETTINGS,
     "skill_type": SKILL_TYPES,
     "obs_type": OBS_TYPES,
+    "compile_mode": COMPILE_MODES,
 }
 
 _AUTHORS_RUN = {"total_env_steps": AUTHORS_TOTAL_ENV_STEPS, "checkpoint_every": 100, "eval_every": 500}
@@ -523,7 +532,7 @@ def _check_user_env(cfg: TrainConfig) -> None:
         env.close()
         if cfg.eval_zero_shot and spec.goals is not None:
             states, _ = spec.goal_list(0)
-            if states.shape[1] != obs_size:
+            if states is not None and states.shape[1] != obs_size:
                 raise EnvError(f"env {spec.name!r}: goals returned states of {states.shape[1]} values; its "
                                f"observations have {obs_size}")
     except EnvError as err:
@@ -838,7 +847,7 @@ LEGACY_VALUES: dict[str, Any] = {
     "bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared", "skill_type": "continuous",
     "obs_type": "state", "frame_stack": 3, "explore_uniform_fraction": 0.0, "gen_regret_weight": 1.0,
     "kitchen_control": "",  # (a kitchen folder reads LEGACY_KITCHEN_CONTROL instead: from_dict)
-    "env_import": "",
+    "env_import": "", "compile_mode": "",
 }
 
 

@@ -21,7 +21,7 @@ resolution; the policy head runs in bf16 and its outputs are cast to fp32 before
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager
 from typing import Any
 
@@ -233,6 +233,26 @@ class MLP(nn.Module):
             dy = F.linear(dh, self.output.weight)
         y_pair = y[:n]
         return (y_pair, y_pair + dy) if extra is None else (y_pair, y_pair + dy, y[n:])
+
+
+def compile_networks(modules: Iterable[nn.Module], mode: str) -> None:
+    """``torch.compile`` every MLP and pixel encoder inside ``modules``, in place (``nn.Module.compile``: the
+    parameters and the state dict stay as they are, so optimisers and checkpoints are unaffected); ``mode``
+    empty leaves them eager. What is compiled is each network's forward and, through it, its backward: the
+    fused matrix products, bias additions and activations that make up most of a gradient step's kernels. The
+    losses and the optimisers' steps stay eager."""
+    if not mode:
+        return
+    import torch._dynamo.config as dynamo_config
+
+    # Every MLP shares one forward, compiled once per kind of call: each network's input width, with and without
+    # gradients, at the training and collection batch sizes. A run makes a few dozen; past torch's default of 8
+    # the rest would silently run eager.
+    dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, 64)
+    for module in modules:
+        for m in module.modules():
+            if isinstance(m, (MLP, PixelEncoder)):
+                m.compile(mode=mode)
 
 
 def _at_least_fp32(t: Tensor) -> Tensor:

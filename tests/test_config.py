@@ -18,7 +18,7 @@ DESIGN_FIELDS = {
     "device": (str, "cpu"), "precision": (str, "fp32"), "bf16_representation": (bool, False),
     "bf16_paired_phi": (bool, True),
     "out": (str, "runs"), "tensorboard": (bool, False),
-    "torch_threads": (int, 0), "eval_protocols": (str, "authors"), "eval_zero_shot": (bool, False),
+    "torch_threads": (int, 0), "compile_mode": (str, ""), "eval_protocols": (str, "authors"), "eval_zero_shot": (bool, False),
     "eval_success_rule": (str, "early-stop"), "eval_pictures": (bool, False),
     "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),

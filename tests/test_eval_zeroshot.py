@@ -7,11 +7,13 @@ import pytest
 import torch
 
 from rsd.envs.maze import zero_shot_goals
+from rsd.envs import ENV_NAMES, env_spec
 from rsd.evaluation.zeroshot import (
-    THRESHOLDS,
     VARIANTS,
     GoalPolicy,
+    goal_list,
     goal_states,
+    has_goals,
     reach_goals,
     score,
 )
@@ -51,7 +53,18 @@ def test_goal_state_replaces_only_xy():
 def test_every_method_has_variants():
     assert VARIANTS["rsd"] == ("rsd",) and set(VARIANTS["metra"]) == {"metra-d", "metra-f"}
     assert set(VARIANTS["lsd"]) == {"lsd-d", "lsd-f"} and VARIANTS["diayn"] == ("diayn",)
-    assert THRESHOLDS == {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
+
+
+def test_the_mazes_goals_and_thresholds_come_from_their_registration():
+    """The thresholds of docs/reference.md §8.2, and the maze goal lists, are the built-in registrations'."""
+    thresholds = {name: goal_list(name).threshold for name in ENV_NAMES if has_goals(name)}  # type: ignore[union-attr]
+    assert thresholds == {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
+    for name in thresholds:
+        listed = goal_list(name, seed=3)
+        assert listed is not None and listed.states is None  # s_g: the start state with its xy replaced
+        np.testing.assert_array_equal(listed.xy, zero_shot_goals(name, 3))
+    assert goal_list("ant") is None and goal_list("kitchen") is None
+    assert env_spec("kitchen").tasks and not env_spec("pointmaze-large").tasks
 
 
 def test_score_early_stop_vs_final_distance():

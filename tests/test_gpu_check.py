@@ -22,6 +22,7 @@ def test_the_gpu_check_passes_on_the_cpu():
     names = {line.split()[1].rstrip(":") for line in lines}
     for method in ("rsd", "metra", "lsd", "diayn", "dads"):
         assert {f"train/{method}/fp32", f"train/{method}/bf16", f"agreement/{method}"} <= names
-    assert {"resume", "seeds", "eval", "video", "load", "step/fp32", "step/bf16"} <= names
+    assert {"resume", "seeds", "eval", "video", "load", "step/fp32", "step/bf16", "train/metra/compiled",
+            "step/fp32/compiled", "collect/threads"} <= names
     assert all(line.startswith("ok") for line in lines), done.stdout
     assert done.stdout.strip().endswith("all checks passed")

@@ -228,7 +228,7 @@ def _raise():
     ("bad-goal-size", {"make": _Box, "goals": lambda seed: (np.zeros((3, 5)), np.zeros((3, 2)))},
      "goals returned states of 5 values; its observations have 2"),
     ("bad-goal-shape", {"make": _Box, "goals": lambda seed: (np.zeros((3, 2)), np.zeros((4, 2)))},
-     r"goals must return states \[G, obs\] and coordinates"),
+     r"goals must return states \[G, obs\] \(or None\) and coordinates"),
     ("bad-goal-nan", {"make": _Box, "goals": lambda seed: (np.zeros((3, 2)), np.full((3, 2), np.nan))},
      "goals returned a non-finite"),
     ("bad-goal-raise", {"make": _Box, "goals": lambda seed: _raise()}, r"goals\(0\) failed: RuntimeError"),
@@ -254,6 +254,8 @@ def test_registration_mistakes_are_clear():
         unregister("twice")
     with pytest.raises(EnvError, match="built in"):
         register("ant", _Box)
+    unregister("ant")  # a built-in env cannot be removed
+    assert rsd.envs.lookup("ant").builtin and "ant" in rsd.envs.ENV_NAMES
     with pytest.raises(EnvError, match="cell_size"):
         register("cells", _Box, cell_size=0)
     with pytest.raises(EnvError, match="goals must be callable"):
@@ -291,3 +293,17 @@ def test_a_run_whose_env_module_is_gone_says_which_module(user_module, tmp_path,
     done = subprocess.run([sys.executable, "-m", "rsd", "eval", str(run)], capture_output=True, text=True,
                           timeout=300, cwd=tmp_path, env=env)
     assert done.returncode != 0 and "plane_envs" in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_goals_without_states_use_the_start_state_rule_and_need_two_coordinates():
+    """``goals(seed) -> (None, coords)``: the mazes' rule (s_g is s_0 with its xy replaced), for any env."""
+    register("plane-goals-xy", _Box, skill_dim=2, goals=lambda seed: (None, [[1.0, 2.0], [3.0, 4.0]]))
+    register("plane-goals-x", _Box, skill_dim=2, goals=lambda seed: (None, [1.0, 2.0]))
+    try:
+        states, coords = rsd.envs.lookup("plane-goals-xy").goal_list(0)
+        assert states is None and coords.tolist() == [[1.0, 2.0], [3.0, 4.0]]
+        with pytest.raises(EnvError, match="need 2 coordinates"):
+            rsd.envs.lookup("plane-goals-x").goal_list(0)
+    finally:
+        unregister("plane-goals-xy")
+        unregister("plane-goals-x")

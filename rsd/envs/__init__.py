@@ -23,18 +23,23 @@ from __future__ import annotations
 
 from typing import Any
 
+import functools
+
 import gymnasium
+import numpy as np
+from numpy.typing import NDArray
 
 from rsd._gym_ids import BUILTIN_ENVS, DEFAULT_MAX_EPISODE_STEPS, register_gym_ids
 from rsd.envs._base import D4RLFrameEnv
 from rsd.envs.registry import (
     EnvError,
     EnvSpec,
+    builtin_names,
     import_modules,
     lookup,
     make_user_env,
     register,
-    reserve,
+    register_builtin,
     user_env_dims,
 )
 from rsd.envs.maze import (
@@ -45,23 +50,39 @@ from rsd.envs.maze import (
     pointmaze_to_antmaze,
     zero_shot_goals,
 )
+from rsd.storage.results import KITCHEN_TASKS
 
-#: name → (Gymnasium id, entry point, constructor kwargs): the built-in envs, registered by ``import rsd``
-_REGISTRY = BUILTIN_ENVS
 
-ENV_NAMES: tuple[str, ...] = tuple(_REGISTRY)
-reserve(ENV_NAMES)
+def _maze_goals(name: str, seed: int) -> tuple[None, NDArray[np.float64]]:
+    """A maze's zero-shot goals (:func:`zero_shot_goals`); each goal state is the start state with its xy
+    replaced by the goal (docs/reference.md §8.2)."""
+    return None, zero_shot_goals(name, seed)
 
-#: name → (observation size, action size), as the table above (the kitchen's with joint-velocity control;
-#: :func:`action_size` knows both controls); known without building the env, so that a
-#: configuration's memory can be checked before anything is written (tests/test_env_api.py checks them).
-ENV_DIMS: dict[str, tuple[int, int]] = {
-    "pointmaze-large": (4, 2),
-    "antmaze-medium": (29, 8),
-    "antmaze-large": (29, 8),
-    "ant": (29, 8),
-    "kitchen": (39, 9),
+
+#: What is special about each built-in env, registered below: (observation size, action size), known without
+#: building the env so that a configuration's memory can be checked before anything is written (the kitchen's
+#: with joint-velocity control; :func:`action_size` knows both controls; tests/test_env_api.py checks them); the
+#: mazes' zero-shot goals and success thresholds in native units (docs/reference.md §8.2); the kitchen's tasks.
+_BUILTIN_TRAITS: dict[str, dict[str, Any]] = {
+    "pointmaze-large": {"dims": (4, 2), "goal_threshold": 0.25},
+    "antmaze-medium": {"dims": (29, 8), "goal_threshold": 1.0},
+    "antmaze-large": {"dims": (29, 8), "goal_threshold": 1.0},
+    "ant": {"dims": (29, 8)},
+    "kitchen": {"dims": (39, 9), "tasks": KITCHEN_TASKS},
 }
+assert tuple(_BUILTIN_TRAITS) == tuple(BUILTIN_ENVS)
+for _name, (_gid, _entry, _kwargs) in BUILTIN_ENVS.items():
+    _traits = dict(_BUILTIN_TRAITS[_name])
+    if "goal_threshold" in _traits:
+        _traits["goals"] = functools.partial(_maze_goals, _name)
+    register_builtin(_name, _gid, **_traits)
+
+#: The built-in envs' names (each registered through :func:`rsd.envs.registry.register_builtin`).
+ENV_NAMES: tuple[str, ...] = builtin_names()
+
+#: name → (observation size, action size) of the built-in envs, as the table above.
+ENV_DIMS: dict[str, tuple[int, int]] = {name: spec.dims for name in ENV_NAMES
+                                        if (spec := lookup(name)) is not None and spec.dims is not None}
 
 
 #: The envs that also render pixel observations (``obs_type="pixels"``).
@@ -106,21 +127,31 @@ def action_size(name: str, kitchen_control: str = "") -> int:
 
 def gym_id(name: str) -> str:
     """The Gymnasium id of env ``name`` (e.g. ``antmaze-large`` → ``rsd/AntMazeLarge-v0``)."""
-    return _REGISTRY[check_name(name)][0]
+    return BUILTIN_ENVS[check_name(name)][0]
 
 
 def check_name(name: str) -> str:
     """``name`` if it is one of :data:`ENV_NAMES`, else ValueError listing them."""
-    if name not in _REGISTRY:
+    if name not in ENV_NAMES:
         raise ValueError(f"unknown env {name!r}; valid names are: {', '.join(ENV_NAMES)}; or a name given to "
                          "rsd.envs.register, or a module:callable spec")
     return name
 
 
+def env_spec(name: str) -> EnvSpec:
+    """The registration of env ``name``, built in or not (what its evaluation scores: its goals, its tasks);
+    ValueError for an unknown name, EnvError when a spec cannot be imported."""
+    spec = lookup(name)
+    if spec is None:
+        check_name(name)  # raises, listing the names
+        raise AssertionError(name)
+    return spec
+
+
 def user_spec(name: str) -> EnvSpec | None:
     """The registration of env ``name`` when it is not built in (registered, or a ``module:callable`` spec,
     imported now); None for a built-in env. EnvError when a spec cannot be imported."""
-    return None if name in _REGISTRY else lookup(name)
+    return None if name in ENV_NAMES else lookup(name)
 
 
 def cell_size(name: str) -> float:
@@ -189,6 +220,7 @@ __all__ = [
     "EnvSpec",
     "action_size",
     "cell_size",
+    "env_spec",
     "import_modules",
     "register",
     "user_spec",

@@ -33,7 +33,8 @@ from numpy.typing import NDArray
 
 #: ``coverage(obs, info) -> array [k]`` (k = 1 or 2): the coordinates CoverCoords counts for one step.
 Coverage = Callable[[Any, dict[str, Any]], Any]
-#: ``goals(seed) -> (states [G, obs], coordinates [G, k])``: zero-shot goals and where each one lies.
+#: ``goals(seed) -> (states [G, obs] or None, coordinates [G, k])``: zero-shot goals and where each one lies
+#: (states None: each goal state is the start observation with its first k values replaced by the coordinates).
 Goals = Callable[[int], tuple[Any, Any]]
 
 
@@ -48,7 +49,8 @@ def first_two(obs: Any, info: dict[str, Any]) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """A registered env: how to make it and what CoverCoords counts on it."""
+    """A registered env: how to make it, what CoverCoords counts on it, and what its evaluation scores. The
+    built-in envs are registered the same way (``builtin=True``), so every env is one of these."""
 
     name: str
     #: A callable returning a ``gymnasium.Env``, or a Gymnasium id such as ``"HalfCheetah-v5"``.
@@ -66,24 +68,39 @@ class EnvSpec:
     goals: Goals | None = None
     #: A goal counts as reached within this distance of its coordinates (default: ``cell_size``).
     goal_threshold: float | None = None
+    #: The tasks the env reports as completed (``env.unwrapped.tasks_done``, one bool per task, set since the
+    #: last reset): the kitchen's. An env with tasks is scored by the tasks its skills complete instead of
+    #: CoverCoords (it has no floor to cover).
+    tasks: tuple[str, ...] = ()
+    #: One of rsd's own envs (:data:`rsd.envs.ENV_NAMES`): a ``D4RLFrameEnv`` that reports ``info["xy"]`` itself,
+    #: stepped by the batched MuJoCo collector, its sizes known without building it (``dims``).
+    builtin: bool = False
+    #: (observation size, action size) of a built-in env, known without building it; None for a user env.
+    dims: tuple[int, int] | None = None
 
-    def goal_list(self, seed: int) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
-        """The goals of ``goals(seed)``, checked: states [G, obs] (float32) and coordinates [G, 2] (a single
-        coordinate padded with 0, as ``info["xy"]`` is); EnvError naming the env for a wrong shape or NaN."""
+    def goal_list(self, seed: int) -> tuple[NDArray[np.float32] | None, NDArray[np.float64]]:
+        """The goals of ``goals(seed)``, checked: states [G, obs] (float32, or None for "the start observation
+        with the goal's coordinates in its first values") and coordinates [G, 2] (a single coordinate padded with
+        0, as ``info["xy"]`` is); EnvError naming the env for a wrong shape or NaN."""
         if self.goals is None:
             raise EnvError(f"env {self.name!r} has no goals (register it with goals=...)")
         try:
-            states, coords = self.goals(seed)
-            states, coords = np.asarray(states, np.float32), np.asarray(coords, np.float64)
+            raw_states, raw_coords = self.goals(seed)
+            coords = np.asarray(raw_coords, np.float64)
+            states = None if raw_states is None else np.asarray(raw_states, np.float32)
         except Exception as err:
             raise EnvError(f"env {self.name!r}: goals({seed}) failed: {type(err).__name__}: {err}") from err
         if coords.ndim == 1:
             coords = coords[:, None]
-        if states.ndim != 2 or coords.ndim != 2 or len(states) != len(coords) or not len(states) \
-                or coords.shape[1] not in (1, 2):
-            raise EnvError(f"env {self.name!r}: goals must return states [G, obs] and coordinates [G, 1 or 2] "
-                           f"with G >= 1; got shapes {states.shape} and {coords.shape}")
-        if not (np.isfinite(states).all() and np.isfinite(coords).all()):
+        if coords.ndim != 2 or not len(coords) or coords.shape[1] not in (1, 2) or (
+                states is not None and (states.ndim != 2 or len(states) != len(coords))):
+            raise EnvError(f"env {self.name!r}: goals must return states [G, obs] (or None) and coordinates "
+                           f"[G, 1 or 2] with G >= 1; got shapes {None if states is None else states.shape} and "
+                           f"{coords.shape}")
+        if states is None and coords.shape[1] != 2:
+            raise EnvError(f"env {self.name!r}: goals without states (None: the start observation with its first two "
+                           f"values replaced) need 2 coordinates per goal; got shape {coords.shape}")
+        if not (np.isfinite(coords).all() and (states is None or np.isfinite(states).all())):
             raise EnvError(f"env {self.name!r}: goals returned a non-finite state or coordinate")
         if coords.shape[1] == 1:
             coords = np.concatenate([coords, np.zeros_like(coords)], axis=1)
@@ -106,14 +123,8 @@ class EnvSpec:
         return env
 
 
+#: Every env known by name: the built-in envs (registered when :mod:`rsd.envs` is imported) and the users'.
 _REGISTERED: dict[str, EnvSpec] = {}
-#: The built-in envs' names (rsd.envs reserves them when it is imported): they cannot be registered again.
-_RESERVED: set[str] = set()
-
-
-def reserve(names: tuple[str, ...]) -> None:
-    """Mark the built-in env names as taken."""
-    _RESERVED.update(names)
 
 
 def _positive_number(value: Any) -> bool:
@@ -131,14 +142,34 @@ def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, co
     with finite bounds, or a Gymnasium id. ``coverage(obs, info)``: the 1 or 2 coordinates CoverCoords counts
     (default: the first two observation values), counted in cells of side ``cell_size``. ``skill_dim``: what
     ``skill_dim = 0`` (auto) means on this env. ``max_path_length``: the episode length presets use.
-    ``goals(seed)``: goal states [G, obs] and their coverage coordinates [G, k] for zero-shot goal reaching (a
-    goal is reached within ``goal_threshold``, default ``cell_size``, of its coordinates); without it zero-shot
-    evaluation is skipped. A name that is already registered, or a built-in name, is refused."""
+    ``goals(seed)``: goal states [G, obs] (or None: the start observation with its first values replaced by the
+    goal's coordinates) and their coverage coordinates [G, k] for zero-shot goal reaching (a goal is reached
+    within ``goal_threshold``, default ``cell_size``, of its coordinates); without it zero-shot evaluation is
+    skipped. A name that is already registered, or a built-in name, is refused."""
+    origin = str(sys._getframe(1).f_globals.get("__name__", ""))
+    return _add(_checked(name, make, coverage=coverage, cell_size=cell_size, skill_dim=skill_dim,
+                         max_path_length=max_path_length, goals=goals, goal_threshold=goal_threshold, tasks=(),
+                         origin=origin))
+
+
+def register_builtin(name: str, gym_id: str, dims: tuple[int, int], *, goals: Goals | None = None,
+                     goal_threshold: float | None = None, tasks: tuple[str, ...] = ()) -> EnvSpec:
+    """Register one of rsd's own envs (:mod:`rsd.envs` does, for each of :data:`rsd._gym_ids.BUILTIN_ENVS`):
+    the checks and the table of :func:`register`, with what only a built-in env has (its Gymnasium id under
+    ``rsd/``, its sizes, and the kitchen's ``tasks``, scored by rsd.evaluation.kitchen in place of CoverCoords)."""
+    spec = _checked(name, gym_id, coverage=None, cell_size=1.0, skill_dim=None, max_path_length=None, goals=goals,
+                    goal_threshold=goal_threshold, tasks=tasks, origin="rsd.envs")
+    return _add(dataclasses.replace(spec, builtin=True, dims=dims))
+
+
+def _checked(name: str, make: Any, *, coverage: Any, cell_size: Any, skill_dim: Any, max_path_length: Any,
+             goals: Any, goal_threshold: Any, tasks: Any, origin: str) -> EnvSpec:
+    """The registration ``register`` describes, every argument checked; EnvError naming the env otherwise."""
     if not isinstance(name, str) or not name.strip() or any(c in name for c in "/\\\n") or name != name.strip():
         raise EnvError(f"env name must be a non-empty string without slashes or surrounding spaces; got {name!r}")
-    if name in _RESERVED:
-        raise EnvError(f"env {name!r} is built in; register your env under another name")
     if name in _REGISTERED:
+        if _REGISTERED[name].builtin:
+            raise EnvError(f"env {name!r} is built in; register your env under another name")
         raise EnvError(f"env {name!r} is already registered")
     if not (callable(make) or isinstance(make, str)):
         raise EnvError(f"env {name!r}: make must be a callable or a Gymnasium id, got {type(make).__name__}")
@@ -153,16 +184,28 @@ def register(name: str, make: Callable[[], gymnasium.Env[Any, Any]] | str, *, co
     for field, value in (("skill_dim", skill_dim), ("max_path_length", max_path_length)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
             raise EnvError(f"env {name!r}: {field} must be a positive int or None, got {value!r}")
-    origin = str(sys._getframe(1).f_globals.get("__name__", ""))
-    spec = EnvSpec(name, make, coverage or first_two, float(cell_size), skill_dim, max_path_length, origin, goals,
-                   None if goal_threshold is None else float(goal_threshold))
-    _REGISTERED[name] = spec
+    if isinstance(tasks, str) or not isinstance(tasks, (tuple, list)) \
+            or not all(isinstance(t, str) and t for t in tasks) or len(set(tasks)) != len(tasks):
+        raise EnvError(f"env {name!r}: tasks must be a tuple of distinct non-empty names, got {tasks!r}")
+    return EnvSpec(name, make, coverage=coverage or first_two, cell_size=float(cell_size), skill_dim=skill_dim,
+                   max_path_length=max_path_length, origin=origin, goals=goals,
+                   goal_threshold=None if goal_threshold is None else float(goal_threshold), tasks=tuple(tasks))
+
+
+def _add(spec: EnvSpec) -> EnvSpec:
+    _REGISTERED[spec.name] = spec
     return spec
 
 
 def unregister(name: str) -> None:
     """Forget a registered env (tests, notebooks); built-in envs cannot be removed."""
-    _REGISTERED.pop(name, None)
+    if name in _REGISTERED and not _REGISTERED[name].builtin:
+        del _REGISTERED[name]
+
+
+def builtin_names() -> tuple[str, ...]:
+    """The built-in envs' names, in their registration order."""
+    return tuple(name for name, spec in _REGISTERED.items() if spec.builtin)
 
 
 def is_spec(name: str) -> bool:
@@ -185,8 +228,8 @@ def import_modules(modules: str) -> None:
 
 
 def lookup(name: str) -> EnvSpec | None:
-    """The registration of a user env ``name``: registered, or a ``module:callable`` spec (imported and
-    registered now). None for a name that is neither (a built-in env, or an unknown one)."""
+    """The registration of env ``name``: built in, registered, a ``module:callable`` spec (imported and registered
+    now) or offered by an installed package. None for a name that is none of these."""
     if name in _REGISTERED:
         return _REGISTERED[name]
     if not is_spec(name):
@@ -215,8 +258,6 @@ ENTRY_POINT_GROUP = "rsd.envs"
 def _from_entry_point(name: str) -> EnvSpec | None:
     """The env ``name`` an installed package offers through :data:`ENTRY_POINT_GROUP`, registered now; None when
     no package offers it."""
-    if name in _RESERVED:
-        return None
     from importlib.metadata import entry_points
 
     found = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from rsd.envs import env_spec
 from rsd.envs.kitchen import METRA_TASKS, TASKS
 from rsd.evaluation.cover import Rollouts, rollout
 from rsd.training.collect import Collector, Policy
@@ -30,6 +31,8 @@ class KitchenResult:
     rollouts: Rollouts
     #: bool [N, 7]: which of rsd.envs.kitchen.TASKS each trajectory completed at some step
     done: NDArray[np.bool_]
+    #: the tasks the columns of ``done`` stand for (the env's registration; rsd.envs.kitchen.TASKS)
+    tasks_named: tuple[str, ...] = TASKS
 
     @property
     def completed(self) -> NDArray[np.bool_]:
@@ -64,12 +67,14 @@ def kitchen_tasks(collector: Collector, policy: Policy, skills: NDArray[np.float
 
     After each batch of :func:`rsd.evaluation.cover.rollout`, the envs' ``tasks_done`` (every state since the
     reset, tested) are read before the next batch resets them."""
-    if collector.env_name != "kitchen":
-        raise ValueError(f"tasks completed are defined on the kitchen, not on {collector.env_name!r}")
+    named = env_spec(collector.env_name).tasks
+    if not named:
+        raise ValueError(f"tasks completed are defined on envs registered with tasks (the kitchen), not on "
+                         f"{collector.env_name!r}")
     done: list[NDArray[np.bool_]] = []
 
     def read_tasks(take: int) -> None:
         done.append(np.stack([env.unwrapped.tasks_done.copy() for env in collector.envs])[:take])
 
     rollouts = rollout(collector, policy, skills, deterministic=True, after_batch=read_tasks)
-    return KitchenResult(rollouts=rollouts, done=np.concatenate(done))
+    return KitchenResult(rollouts=rollouts, done=np.concatenate(done), tasks_named=named)

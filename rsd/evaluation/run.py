@@ -22,7 +22,7 @@ import torch
 
 from rsd.agent import load, population_of, sample_population
 from rsd.config import TrainConfig
-from rsd.envs.kitchen import TASKS as KITCHEN_TASKS
+from rsd.envs import env_spec
 from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
 from rsd.evaluation.kitchen import KitchenResult, evaluation_skills, kitchen_tasks
 from rsd.evaluation.zeroshot import GoalResult, has_goals, reach_goals, variants_for
@@ -117,12 +117,14 @@ def evaluate_agent(cfg: TrainConfig, method: Any, agent: Any, request: EvalReque
     ) as collector:
         torch.manual_seed(request.seed)
         discrete = cfg.skill_type == "discrete"
-        # The kitchen has no floor to cover: its score is the tasks completed, and CoverCoords is not computed.
-        for protocol in request.protocols if cfg.env != "kitchen" else ():
+        # An env with tasks (the kitchen) has no floor to cover: its score is the tasks completed, and CoverCoords
+        # is not computed. Both come from the env's registration.
+        tasks = env_spec(cfg.env).tasks
+        for protocol in request.protocols if not tasks else ():
             outcome.covers.append(cover_coords(collector, agent.act, method.skill_dim, protocol=protocol,
                                                prior=method.prior_skills, seed=request.seed,
                                                num_trajectories=request.num_trajectories, discrete=discrete))
-        if cfg.env == "kitchen":
+        if tasks:
             skills = evaluation_skills(method.skill_dim, discrete, method.prior_skills, request.seed)
             outcome.kitchen = kitchen_tasks(collector, agent.act, skills)
         if request.zero_shot and has_goals(cfg.env):
@@ -165,7 +167,7 @@ def eval_rows(cfg: TrainConfig, run: str, outcome: EvalOutcome) -> pl.DataFrame:
         for i in range(k.rollouts.num):
             rows.append({**_common(cfg, run, outcome, "kitchen", "skills", i, stamp),
                          "skill": k.rollouts.skills[i].astype(float).tolist(),
-                         "kitchen_tasks": [t for t, d in zip(KITCHEN_TASKS, k.done[i], strict=True) if d],
+                         "kitchen_tasks": [t for t, d in zip(k.tasks_named, k.done[i], strict=True) if d],
                          "final_x": float(k.rollouts.xy[i, -1, 0]), "final_y": float(k.rollouts.xy[i, -1, 1])})
     for g in outcome.goals:
         for i in range(len(g.goals)):

@@ -28,8 +28,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from rsd.envs import user_spec
-from rsd.envs.maze import zero_shot_goals
+from rsd.envs import ENV_NAMES, env_spec
 from rsd.evaluation.cover import Rollouts, pad_rows, rollout
 from rsd.storage.results import GOAL_PROTOCOLS, SUCCESS_RULES
 from rsd.training.collect import Collector
@@ -43,8 +42,6 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "dads": ("dads",),
 }
 assert sorted(v for vs in VARIANTS.values() for v in vs) == sorted(GOAL_PROTOCOLS)
-#: Success thresholds in native units (docs/reference.md §8.2).
-THRESHOLDS = {"pointmaze-large": 0.25, "antmaze-medium": 1.0, "antmaze-large": 1.0}
 DADS_CANDIDATES = 1000
 _EPS = 1e-8
 
@@ -61,12 +58,11 @@ class GoalList:
 
 
 def goal_list(env: str, seed: int = 0) -> GoalList | None:
-    """The zero-shot goals of ``env``: a maze's fixed list (``rsd.envs.maze.zero_shot_goals``) or what a registered
-    env's ``goals(seed)`` returns; None for an env without goals."""
-    if env in THRESHOLDS:
-        return GoalList(zero_shot_goals(env, seed), THRESHOLDS[env])
-    spec = user_spec(env)
-    if spec is None or spec.goals is None:
+    """The zero-shot goals of ``env`` from its registration (``goals(seed)``: a maze's fixed list,
+    ``rsd.envs.maze.zero_shot_goals``, or a registered env's), with its success threshold; None for an env
+    without goals."""
+    spec = env_spec(env)
+    if spec.goals is None:
         return None
     states, xy = spec.goal_list(seed)
     return GoalList(xy, spec.threshold, states)
@@ -74,10 +70,7 @@ def goal_list(env: str, seed: int = 0) -> GoalList | None:
 
 def has_goals(env: str) -> bool:
     """Whether zero-shot goal reaching is defined on ``env`` (without sampling its goals)."""
-    if env in THRESHOLDS:
-        return True
-    spec = user_spec(env)
-    return spec is not None and spec.goals is not None
+    return env_spec(env).goals is not None
 
 
 def variants_for(method: str) -> tuple[str, ...]:
@@ -210,7 +203,8 @@ def reach_goals(collector: Collector, agent: Any, method: Any, env: str, variant
         raise ValueError(f"unknown success rule {success_rule!r}; valid: {', '.join(SUCCESS_RULES)}")
     listed = goal_list(env, goal_seed)
     if listed is None:
-        raise ValueError(f"zero-shot goals are defined for the mazes ({', '.join(THRESHOLDS)}) and for envs "
+        with_goals = [name for name in ENV_NAMES if has_goals(name)]
+        raise ValueError(f"zero-shot goals are defined for the mazes ({', '.join(with_goals)}) and for envs "
                          f"registered with goals=..., not {env!r}")
     if goals is not None:
         if listed.states is not None:

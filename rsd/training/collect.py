@@ -226,12 +226,22 @@ def _has_mujoco_batch() -> bool:
     return True
 
 
-def default_threads(env_name: str) -> int:
-    """MuJoCo threads for the ``batch`` backend: 1 for the point maze (a step is ~µs, threads cost more),
-    up to 2 for the ants (see ``benches/python/bench_collect.py`` and docs/envs.md)."""
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one, else all of them)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def default_threads(env_name: str, num_envs: int = 16) -> int:
+    """MuJoCo threads for the ``batch`` backend: 1 for the point maze (a step is ~µs, threads cost more); for
+    the other envs one per env up to the cores this process may use (2 threads measured faster than 1 for
+    the ants on 2 cores, ``benches/python/bench_collect.py``, docs/envs.md; more threads on a larger machine are
+    what ``benches/gpu_check.py``'s ``collect/threads`` line measures)."""
     if env_name == "pointmaze-large":
         return 1
-    return max(1, min(2, os.cpu_count() or 1))
+    return max(1, min(usable_cores(), num_envs))
 
 
 @contextmanager
@@ -291,7 +301,7 @@ class Collector:
         self.max_episode_steps = self._episode_steps(max_episode_steps)
         self.device = torch.device(device)
         self.backend = backend
-        self.threads = default_threads(self.env_name) if threads is None else threads
+        self.threads = default_threads(self.env_name, len(self.envs)) if threads is None else threads
         if self.threads < 1:
             raise ValueError(f"threads must be at least 1, got {self.threads}")
         if policy_threads is not None and policy_threads < 1:

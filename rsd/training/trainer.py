@@ -28,7 +28,7 @@ from rsd._core import CoverageGrid, TransitionBuffer
 from rsd.agent import build_agent
 from rsd.batch import Batch
 from rsd.config import TrainConfig, buffer_obs_dtype, resolve, validate
-from rsd.envs import cell_size, make_env, user_spec
+from rsd.envs import cell_size, env_spec, make_env, user_spec
 from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
 from rsd.evaluation.zeroshot import has_goals
 from rsd.evaluation.run import store as store_evaluation
@@ -422,7 +422,7 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
     """
     cfg = resolve(cfg)
     validate(cfg)
-    if cfg.eval_zero_shot and cfg.eval_every and cfg.env != "kitchen" and not has_goals(cfg.env):
+    if cfg.eval_zero_shot and cfg.eval_every and not env_spec(cfg.env).tasks and not has_goals(cfg.env):
         print(f"zero-shot evaluation skipped: env {cfg.env!r} has no goal list (the mazes have; register an env "
               "with goals=... to add one)")
     if cfg.precision == "bf16" and torch.device(cfg.device).type == "cpu" and native_cpu_bf16() is False:

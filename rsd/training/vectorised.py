@@ -561,6 +561,9 @@ def check_group(cfgs: Sequence[TrainConfig]) -> list[TrainConfig]:
         cfg = resolve(cfg)
         validate(cfg)
         out.append(cfg)
+    if out[0].compile_mode:
+        raise ConfigError("compile_mode applies to single runs: seeds trained together (--seeds, --vectorize) take "
+                          "their stacked gradient step eagerly; leave compile_mode unset, or train the seeds one by one")
     seeds = [c.seed for c in out]
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"each seed may appear once; got {seeds}")

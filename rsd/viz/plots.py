@@ -109,7 +109,7 @@ def _check_env(env: str) -> str:
         from rsd.envs import EnvError, user_spec
 
         try:
-            registered = env != "kitchen" and user_spec(env) is not None
+            registered = user_spec(env) is not None  # None for a built-in env (the kitchen has no floor)
         except EnvError:
             registered = False
         if not registered:
