@@ -237,7 +237,7 @@ def collect_threads(tiny_sizes: bool) -> str:
     """Env steps/s of the batched MuJoCo collector on antmaze-large (16 envs, uniform-random actions) at 1, 2, 4,
     … MuJoCo threads up to the usable cores: how collection scales on this machine, against the default."""
     from rsd.cli.smoke import UniformRandomPolicy
-    from rsd.training.collect import Collector, default_threads, usable_cores
+    from rsd.envs.collect import Collector, default_threads, usable_cores
 
     steps = 20 if tiny_sizes else 300
     counts = [n for n in (1, 2, 4, 8, 16, 32, 64) if n <= usable_cores()]

@@ -21,25 +21,34 @@ from rsd._version import __version__  # noqa: E402
 # Gymnasium (not MuJoCo: the entry points are strings, resolved when an env is first made).
 _register_gym_ids()
 
-__all__ = ["CoverageGrid", "Population", "SeenBuffer", "TransitionBuffer", "__version__", "load", "train"]
+from rsd.training.callbacks import Callback, EpochEnd, StopAtReward  # noqa: E402  (no torch: a light module)
+
+__all__ = ["Callback", "CoverageGrid", "EpochEnd", "Population", "SeenBuffer", "StopAtReward", "TransitionBuffer",
+           "__version__", "load", "train"]
 
 
 if _TYPE_CHECKING:
     from pathlib import Path as _Path
 
+    from collections.abc import Sequence as _Sequence
+
     from rsd.agent import Agent as _Agent
     from rsd.config import TrainConfig as _TrainConfig
+    from rsd.training.callbacks import CallbackLike as _CallbackLike
 
 
-def train(config: "_TrainConfig", resume_dir: "str | _os.PathLike[str] | None" = None) -> "_Path":
+def train(config: "_TrainConfig", resume_dir: "str | _os.PathLike[str] | None" = None, *,
+          callbacks: "_Sequence[_CallbackLike] | None" = None) -> "_Path":
     """Train `config` (an `rsd.config.TrainConfig`, e.g. from `rsd.config.make_config`) and return
     the run folder; with `resume_dir`, continue that run from its newest valid checkpoint.
 
-    The CLI's `rsd train` is a thin layer over this. Imported lazily so that `import rsd` stays light.
+    ``callbacks``: `rsd.Callback` objects or functions of an `rsd.EpochEnd`, called after every epoch; one that
+    returns False stops the run after that epoch, checkpointed (`rsd.training.callbacks`). The CLI's `rsd train`
+    is a thin layer over this. Imported lazily so that `import rsd` stays light.
     """
     from rsd.training.trainer import train as _train
 
-    return _train(config, None if resume_dir is None else _os.fspath(resume_dir))
+    return _train(config, None if resume_dir is None else _os.fspath(resume_dir), callbacks=callbacks)
 
 
 def load(run_dir: "str | _os.PathLike[str]", checkpoint: "str | int" = "latest",

@@ -204,6 +204,8 @@ class Population:
         component, int64 [n]."""
     def entropy(self, n_samples: int, seed: int) -> float:
         """Monte-Carlo entropy -mean log p(z) over ``n_samples`` unclamped mixture samples."""
+    def uniform_entropy(self, n_samples: int, seed: int) -> float:
+        """``entropy`` of the mixture with equal weights; the population's own weights are left unchanged."""
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable snapshot (plain lists/floats/ints) with ``"format": "rsd.Population"``
         and ``"version": 1``."""

@@ -21,6 +21,15 @@ BUILTIN_ENVS: dict[str, tuple[str, str, dict[str, Any]]] = {
 }
 
 
+#: The kitchen's seven tasks, in the order of the evaluation columns. The first six are METRA's kitchen score
+#: (its ``envs/lexa/mykitchen.py``, ``calc_eval_metrics``: bottom burner, light switch, slide cabinet, hinge
+#: cabinet, microwave, kettle); the top burner is Gymnasium-Robotics' seventh task. Here, with the table above,
+#: so that the kitchen's registration and the results' schema read one list without importing MuJoCo.
+KITCHEN_TASKS: tuple[str, ...] = (
+    "bottom_burner", "light_switch", "slide_cabinet", "hinge_cabinet", "microwave", "kettle", "top_burner",
+)
+
+
 def register_gym_ids() -> None:
     """Register the built-in envs' Gymnasium ids (idempotent), so that ``gymnasium.make("rsd/Kitchen-v0")``
     works after ``import rsd``."""

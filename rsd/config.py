@@ -31,11 +31,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from rsd._gym_ids import BUILTIN_ENVS
-from rsd.storage.results import COVER_PROTOCOLS, SUCCESS_RULES
 
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
 PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
+#: CoverCoords protocols (docs/reference.md §8.1, §15.13) and zero-shot success rules (§15.10), as the evaluation
+#: settings name them; rsd.storage.results, the results' schema, reads them from here.
+COVER_PROTOCOLS: tuple[str, ...] = ("authors", "metra")
+SUCCESS_RULES: tuple[str, ...] = ("early-stop", "final-distance")
 #: The regret-aware generator's switches (docs/config.md, "generator").
 KL_MODES: tuple[str, ...] = ("authors", "mc")
 CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")

@@ -41,6 +41,11 @@ def deferred_metrics() -> Iterator[None]:
         _deferred.on = before
 
 
+def named_metrics(losses: Mapping[str, Tensor], extras: Mapping[str, Tensor]) -> dict[str, Tensor]:
+    """The metrics of an update as a run logs them: ``loss_<name>`` for each loss, then the extras' own names."""
+    return {f"loss_{k}": v for k, v in losses.items()} | dict(extras)
+
+
 def finalize_metrics(losses: Mapping[str, Tensor], extras: Mapping[str, Tensor]) -> dict[str, Any]:
     """One device→host transfer for all metrics; raise ``FloatingPointError`` naming the first bad loss.
 
@@ -48,11 +53,10 @@ def finalize_metrics(losses: Mapping[str, Tensor], extras: Mapping[str, Tensor])
     Inside :func:`deferred_metrics` the values stay 0-d device tensors and the check waits for
     :func:`metrics_to_host`.
     """
-    names = [f"loss_{k}" for k in losses] + list(extras)
-    tensors = [t.detach().reshape(()).float() for t in (*losses.values(), *extras.values())]
+    metrics = {k: t.detach().reshape(()).float() for k, t in named_metrics(losses, extras).items()}
     if getattr(_deferred, "on", False):
-        return dict(zip(names, tensors))
-    return metrics_to_host(dict(zip(names, tensors)))
+        return metrics
+    return metrics_to_host(metrics)
 
 
 def metrics_to_host(metrics: Mapping[str, Any]) -> dict[str, float]:

@@ -14,7 +14,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from rsd.batch import Batch
@@ -36,6 +35,31 @@ def soft_target(
     """y = r + (1 − done)·γ·(min(Q̄1, Q̄2)(s′, a′) − α·log π(a′|s′)); ``done`` is 1 on every path's last step
     (time limit treated as terminal, docs/reference.md §3), so the final transition never bootstraps."""
     return rewards + (torch.minimum(target_q1, target_q2) - alpha * next_log_pi) * gamma * (1.0 - dones)
+
+
+def critic_loss(q1: Tensor, q2: Tensor, target: Tensor) -> Tensor:
+    """½·MSE(Q1, y) + ½·MSE(Q2, y) over the last axis (a single run's [B]; seeds trained together, [n, B])."""
+    return 0.5 * (q1 - target).square().mean(-1) + 0.5 * (q2 - target).square().mean(-1)
+
+
+def actor_loss(alpha: Tensor, log_pi: Tensor, q1: Tensor, q2: Tensor) -> Tensor:
+    """mean(α·log π(a|s) − min(Q1, Q2)(s, a)) over the last axis, α detached, a reparameterised."""
+    return (alpha * log_pi - torch.minimum(q1, q2)).mean(-1)
+
+
+def temperature_loss(log_alpha: Tensor, log_pi: Tensor, target_entropy: float) -> Tensor:
+    """−mean(log α · (log π + H̄)) over the last axis, with the actor step's log-probs detached."""
+    return -(log_alpha * (log_pi.detach() + target_entropy)).mean(-1)
+
+
+def update_metrics(loss_q: Tensor, loss_pi: Tensor, loss_alpha: Tensor, log_alpha: Tensor, q1: Tensor,
+                   log_pi: Tensor, rewards: Tensor) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    """(losses, extras) of one SAC iteration, as ``finalize_metrics`` takes them: the metric names a run logs
+    (``loss_q``, ``loss_pi``, ``loss_alpha``, ``alpha``, ``q_mean``, ``log_pi``, ``reward_mean``), means over the
+    last axis."""
+    return ({"q": loss_q, "pi": loss_pi, "alpha": loss_alpha},
+            {"alpha": log_alpha.detach().exp(), "q_mean": q1.detach().mean(-1), "log_pi": log_pi.detach().mean(-1),
+             "reward_mean": rewards.mean(-1)})
 
 
 def estimate_value(
@@ -81,6 +105,14 @@ class SACSnapshot:
         # fp32 under every precision, as SAC.value: the regret is a difference of two such values.
         return estimate_value(self.policy, self.q, self.log_alpha, s0, skills, n_samples, "fp32")
 
+    def state_dict(self) -> dict[str, Any]:
+        return {"policy": self.policy.state_dict(), "q": self.q.state_dict(), "log_alpha": self.log_alpha.clone()}
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        self.policy.load_state_dict(d["policy"])
+        self.q.load_state_dict(d["q"])
+        self.log_alpha = d["log_alpha"].to(self.log_alpha.device)
+
 
 class SAC:
     def __init__(self, cfg: Any, obs_dim: int, skill_dim: int, action_dim: int, device: torch.device | str):
@@ -119,7 +151,7 @@ class SAC:
         return self.policy.mode(x) if deterministic else self.policy.sample(x)[0]
 
     def __call__(self, obs: Tensor, skills: Tensor, deterministic: bool) -> Tensor:
-        """:meth:`act`, so that a SAC is an ``rsd.training.collect.Policy``."""
+        """:meth:`act`, so that a SAC is an ``rsd.envs.collect.Policy``."""
         return self.act(obs, skills, deterministic)
 
     def update(self, batch: Batch, rewards: Tensor) -> dict[str, float]:
@@ -130,18 +162,10 @@ class SAC:
 
         loss_q, q1 = self._critic_step(batch, rewards, x, x_next, alpha)
         loss_pi, log_pi = self._actor_step(x, alpha)
-        loss_alpha = -(self.log_alpha * (log_pi.detach() + self.target_entropy)).mean()
+        loss_alpha = temperature_loss(self.log_alpha, log_pi, self.target_entropy)
         gradient_step(self.opt_alpha, loss_alpha, [self.log_alpha], self.grad_clip)
         self._polyak()
-        return finalize_metrics(
-            {"q": loss_q, "pi": loss_pi, "alpha": loss_alpha},
-            {
-                "alpha": self.log_alpha.detach().exp(),
-                "q_mean": q1.detach().mean(),
-                "log_pi": log_pi.detach().mean(),
-                "reward_mean": rewards.mean(),
-            },
-        )
+        return finalize_metrics(*update_metrics(loss_q, loss_pi, loss_alpha, self.log_alpha, q1, log_pi, rewards))
 
     def _critic_step(
         self, batch: Batch, rewards: Tensor, x: Tensor, x_next: Tensor, alpha: Tensor
@@ -153,7 +177,7 @@ class SAC:
             target = soft_target(rewards, batch.dones, tq1, tq2, next_log_pi, alpha, self.gamma)
         with self._autocast():
             q1, q2 = self.q(x, batch.actions)
-        loss_q = 0.5 * F.mse_loss(q1, target) + 0.5 * F.mse_loss(q2, target)
+        loss_q = critic_loss(q1, q2, target)
         gradient_step(self.opt_q, loss_q, self._q_params, self.grad_clip)
         return loss_q, q1
 
@@ -164,7 +188,7 @@ class SAC:
             with self._autocast():
                 actions, log_pi = self.policy.sample(x)
                 q1, q2 = self.q(x, actions)
-            loss_pi = (alpha * log_pi - torch.minimum(q1, q2)).mean()
+            loss_pi = actor_loss(alpha, log_pi, q1, q2)
             gradient_step(self.opt_pi, loss_pi, self._pi_params, self.grad_clip)
         finally:
             self.q.requires_grad_(True)

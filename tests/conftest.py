@@ -1,16 +1,7 @@
-"""Shared helpers for the test suite, and the order its files start in."""
+"""Shared helpers for the test suite."""
 
 import numpy as np
 import pytest
-
-#: The files that take longest (their training runs), started first: with one worker per core (tests/run_pytest.py)
-#: the other workers go through the rest of the suite meanwhile, instead of these starting last.
-SLOWEST_FIRST = ("test_train_learning.py", "test_train_vectorised_learning.py", "test_gpu_check.py")
-
-
-def pytest_collection_modifyitems(config, items):
-    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
 
 
 def make_path(t: int, obs_dim: int, action_dim: int, skill_dim: int, tag: float, rng=None):

@@ -2,9 +2,9 @@
 
 An empty run means the suite did not load, which must never look green. The tests run in one worker process per
 core (pytest-xdist, ``-n auto``; ``RSD_TEST_WORKERS=N`` sets the number, ``0`` runs them in this process), a
-test file at a time per worker (``--dist loadfile``), so that a file's module-scoped fixtures are built once; the
-slowest files start first (tests/conftest.py). The 25 slowest tests are listed at the end (``--durations``), so
-that CI's log shows where its time goes; ``-m "not slow"`` leaves out the tests marked slow (CI runs them all).
+test file at a time per worker (``--dist loadfile``), so that a file's module-scoped fixtures are built once. The
+25 slowest tests are listed at the end (``--durations``), so that CI's log shows where its time goes;
+``-m "not slow"`` leaves out the tests marked slow (CI runs them all).
 """
 
 import os

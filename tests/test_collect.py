@@ -1,11 +1,11 @@
-"""rsd.training.collect: lockstep collection into [B, T, ·] arrays ready for the replay buffer."""
+"""rsd.envs.collect: lockstep collection into [B, T, ·] arrays ready for the replay buffer."""
 
 import numpy as np
 import pytest
 import torch
 
 from rsd._core import CoverageGrid, TransitionBuffer
-from rsd.training.collect import Collector, Paths
+from rsd.envs.collect import Collector, Paths
 
 B, T, D = 4, 30, 3
 

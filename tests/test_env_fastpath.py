@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from rsd.envs import ENV_NAMES, make_env
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 STEPS = 60
 NUM_ENVS = 3
@@ -79,7 +79,7 @@ def test_envs_hold_the_final_state_after_a_fast_collect(backend):
 
 @pytest.mark.parametrize("backend", ["batch", "loop"])
 def test_the_kitchen_refuses_a_fast_path_and_auto_steps_it_through_gymnasium(backend):
-    from rsd.training.collect import Collector
+    from rsd.envs.collect import Collector
 
     envs = [make_env("kitchen", seed=s, max_episode_steps=5) for s in range(2)]
     with pytest.raises(ValueError, match="stepped through Gymnasium only"):

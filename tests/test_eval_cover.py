@@ -9,7 +9,7 @@ import torch
 from rsd._core import CoverageGrid
 from rsd.cli.smoke import UniformRandomPolicy
 from rsd.evaluation.cover import PROTOCOLS, cover_coords, rollout, trajectory_cells
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 
 class RecordingPolicy:

@@ -17,7 +17,7 @@ from rsd.evaluation.zeroshot import (
     reach_goals,
     score,
 )
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 
 class XYMethod:

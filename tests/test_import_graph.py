@@ -75,6 +75,37 @@ def test_the_package_has_no_import_cycle():
     assert cycle is None, " -> ".join(cycle or [])
 
 
+def package_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """``graph`` with every subpackage (``rsd.training``, ``rsd.evaluation``, …) as one node; the package root's
+    own modules (``rsd.config``, ``rsd.agent``, …) stay nodes of their own."""
+    packages = {p.parent.relative_to(PACKAGE.parent).as_posix().replace("/", ".")
+                for p in PACKAGE.rglob("__init__.py") if p.parent != PACKAGE}
+    top = {m.split(".")[0] + "." + m.split(".")[1] for m in packages}
+
+    def node(module: str) -> str:
+        parts = module.split(".")
+        prefix = ".".join(parts[:2])
+        return prefix if prefix in top else module
+
+    out: dict[str, set[str]] = {}
+    for source, targets in graph.items():
+        out.setdefault(node(source), set()).update(node(t) for t in targets if node(t) != node(source))
+    for targets in list(out.values()):
+        for t in targets:
+            out.setdefault(t, set())
+    return out
+
+
+def test_no_subpackage_imports_a_subpackage_that_imports_it():
+    """Read at the level of the folders that show the design: training uses evaluation and the envs' collector,
+    evaluation uses the collector, never training; and so for every pair, through any chain."""
+    graph = package_graph(import_graph())
+    assert {"rsd.training", "rsd.evaluation", "rsd.envs"} <= graph["rsd.training"] | {"rsd.training"}
+    assert "rsd.envs" in graph["rsd.evaluation"]
+    cycle = find_cycle(graph)
+    assert cycle is None, " -> ".join(cycle or [])
+
+
 def test_the_cycle_finder_finds_a_function_level_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None

@@ -83,7 +83,7 @@ def test_act_returns_bounded_float32_actions_and_mode_when_deterministic():
     mean, _ = sac.policy(torch.cat([obs, z], 1))
     assert torch.equal(sac.act(obs, z, deterministic=True), torch.tanh(mean))
     assert not torch.equal(sac.act(obs, z, deterministic=False), sac.act(obs, z, deterministic=False))
-    with torch.inference_mode():  # as rsd.training.collect calls a Policy
+    with torch.inference_mode():  # as rsd.envs.collect calls a Policy
         assert torch.equal(sac(obs, z, True), torch.tanh(mean))
 
 

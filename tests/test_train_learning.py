@@ -45,7 +45,7 @@ from rsd.config import make_config
 from rsd.evaluation.cover import cover_coords
 from rsd.storage.runlog import RunDir
 from rsd.sweep import SweepRun, run_local
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 #: Epochs per precision. bf16 trains 20: on a CPU without bf16 arithmetic it is emulated (~12x slower than fp32,
 #: docs/precision.md), and 40 bf16 epochs took 32 of CI's minutes there.

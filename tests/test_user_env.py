@@ -23,7 +23,7 @@ import rsd.config as C
 from rsd import cli
 from rsd.envs import EnvError, make_env, register
 from rsd.envs.registry import unregister
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 from tests._tiny_train import tiny_config
 from tests.test_train_resume import comparable
 

@@ -5,7 +5,7 @@
 
 For every env it times, in the same run and interleaved (so machine noise hits all alike):
 
-* ``batch×N``: :class:`rsd.training.collect.Collector` with the ``batch`` backend on N MuJoCo threads;
+* ``batch×N``: :class:`rsd.envs.collect.Collector` with the ``batch`` backend on N MuJoCo threads;
 * ``loop``: the same collector stepping each env's ``MjData`` with ``mj_step`` from Python;
 * ``split``: half the envs stepped here, half in one subprocess worker (the split that measured
   best for Gymnasium's ant maze), each half with a one-thread ``batch``; an experiment, not a backend;
@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from rsd.envs import make_env
-from rsd.training.collect import Collector, _BatchStepper
+from rsd.envs.collect import Collector, _BatchStepper
 
 NUM_ENVS = 16
 STEPS = 300

@@ -32,7 +32,7 @@ How SB3 is made comparable
 * Timing: a SAC subclass times `collect_rollouts` (collect) and `train` (update); the replay buffer's
   `sample` is wrapped to split SB3's update into sample / SAC.
 * Threads: `torch.set_num_threads(--threads)` before every run, both sides (default: all cores this process
-  may use); our collector runs its 16-row policy calls on 1 thread by design (`rsd.training.collect`), SB3 its
+  may use); our collector runs its 16-row policy calls on 1 thread by design (`rsd.envs.collect`), SB3 its
   `predict` calls on all of them.
 * SB3 has no bf16 mode: every ratio, bf16 rows included, is ours ÷ SB3 **fp32** (same env & size).
 
@@ -346,7 +346,7 @@ def rsd_cover_coords(trainer: Any, cfg: Any, seed: int, evaluations: int) -> tup
     ``evaluations`` evaluation seeds, and each one; on its own seeded envs inside a forked torch RNG, outside
     the timing. One evaluation of a fixed policy scatters by several cells, hence the mean."""
     from rsd.evaluation.cover import cover_coords
-    from rsd.training.collect import Collector
+    from rsd.envs.collect import Collector
 
     devices = [trainer.device] if trainer.device.type == "cuda" else []
     values = []

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from rsd.envs import make_env, register
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 T = 300
 

@@ -20,7 +20,7 @@ import numpy as np
 from rsd.cli.smoke import UniformRandomPolicy
 from rsd.envs.kitchen import HAND_BODY, METRA_TASKS, TASKS
 from rsd.evaluation.kitchen import kitchen_tasks
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 TRAJECTORIES = 24  # one per one-hot skill of the kitchen's d = 24
 STEPS = 50

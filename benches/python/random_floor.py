@@ -17,7 +17,7 @@ import numpy as np
 
 from rsd.cli.smoke import UniformRandomPolicy
 from rsd.evaluation.cover import cover_coords
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 
 def main() -> None:

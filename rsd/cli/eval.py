@@ -87,8 +87,26 @@ def run(args: argparse.Namespace) -> int:
         return 2
 
 
+def evaluate_run(run_dir: str, request: Any, *, epoch: int | None = None, device: str | None = None,
+                 pictures: bool = True) -> Any:
+    """Evaluate one checkpoint of a run (``rsd.load``: its networks, not its replay buffer), store the rows in
+    its folder and (optionally) draw the pictures; the ``EvalOutcome``."""
+    from rsd.agent import load
+    from rsd.evaluation.run import evaluate_agent, store
+
+    agent = load(run_dir, "latest" if epoch is None else epoch, device)
+    outcome = evaluate_agent(agent.config, agent.method, agent.sac, request, epoch=agent.epoch,
+                             env_steps=agent.env_steps, generator=agent.generator)
+    store(agent.run_dir, agent.config, outcome)
+    if pictures:
+        from rsd.viz.pictures import draw_evaluation
+
+        draw_evaluation(agent.run_dir, agent.config, agent.method, outcome)
+    return outcome
+
+
 def _evaluate(args: argparse.Namespace, epochs: list[int | None]) -> int:
-    from rsd.evaluation.run import EvalRequest, evaluate_run
+    from rsd.evaluation.run import EvalRequest
     from rsd.storage.checkpoint import CheckpointError
     from rsd.storage.runlog import RunDirError
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from rsd._core import CoverageGrid, Population, SeenBuffer, TransitionBuffer
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 
 class UniformRandomPolicy:

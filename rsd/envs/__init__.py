@@ -29,7 +29,7 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 
-from rsd._gym_ids import BUILTIN_ENVS, DEFAULT_MAX_EPISODE_STEPS, register_gym_ids
+from rsd._gym_ids import BUILTIN_ENVS, DEFAULT_MAX_EPISODE_STEPS, KITCHEN_TASKS, register_gym_ids
 from rsd.envs._base import D4RLFrameEnv
 from rsd.envs.registry import (
     EnvError,
@@ -50,7 +50,6 @@ from rsd.envs.maze import (
     pointmaze_to_antmaze,
     zero_shot_goals,
 )
-from rsd.storage.results import KITCHEN_TASKS
 
 
 def _maze_goals(name: str, seed: int) -> tuple[None, NDArray[np.float64]]:

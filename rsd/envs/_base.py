@@ -1,7 +1,7 @@
 """The common shape of our envs: a Gymnasium env over one MuJoCo model, plus a batched step kernel.
 
 Each env keeps the Gymnasium(-Robotics) env it is built on (``inner``) and steps it through that env's own
-``step`` in :meth:`D4RLFrameEnv.step`. For fast collection (:mod:`rsd.training.collect`) it also describes one step
+``step`` in :meth:`D4RLFrameEnv.step`. For fast collection (:mod:`rsd.envs.collect`) it also describes one step
 as plain array operations on ``(qpos, qvel)`` rows — :meth:`controls`, :attr:`qvel_limit`,
 :attr:`frame_skip`, :meth:`observe`, :meth:`xy` — so that many copies of the model can be stepped with
 ``mj_step`` directly. ``tests/test_env_fastpath.py`` checks that both paths give identical trajectories.

@@ -46,7 +46,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from rsd.storage.results import KITCHEN_SCORED_TASKS, KITCHEN_TASKS
+from rsd._gym_ids import KITCHEN_TASKS
 from rsd.envs._base import (
     D4RLFrameEnv,
     FloatArray,
@@ -193,9 +193,9 @@ def check_pixel_renderer() -> None:
     finally:
         renderer.close()
 
-#: The seven tasks, in the order of the evaluation columns, and METRA's six (rsd.storage.results says which).
+#: The seven tasks, in the order of the evaluation columns, and METRA's six (rsd._gym_ids says which).
 TASKS: tuple[str, ...] = KITCHEN_TASKS
-METRA_TASKS: tuple[str, ...] = KITCHEN_SCORED_TASKS
+METRA_TASKS: tuple[str, ...] = KITCHEN_TASKS[:6]
 
 
 def _obs_index(qpos_index: int) -> int:

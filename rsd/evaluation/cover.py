@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from rsd._core import CoverageGrid
 from rsd.envs import cell_size
 from rsd.storage.results import COVER_PROTOCOLS
-from rsd.training.collect import Collector, Policy
+from rsd.envs.collect import Collector, Policy
 
 #: A skill prior: (number of skills, rng) → float32 array [n, d].
 Prior = Callable[[int, np.random.Generator], np.ndarray]

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from rsd.envs import env_spec
 from rsd.envs.kitchen import METRA_TASKS, TASKS
 from rsd.evaluation.cover import Rollouts, rollout
-from rsd.training.collect import Collector, Policy
+from rsd.envs.collect import Collector, Policy
 
 #: Trajectories of a kitchen evaluation with continuous skills (METRA's num_random_trajectories).
 CONTINUOUS_TRAJECTORIES = 48

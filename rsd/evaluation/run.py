@@ -1,7 +1,7 @@
 """Evaluating a trained agent and storing the result in its run folder (eval.parquet, population.parquet).
 
-`evaluate_agent` is shared by the periodic evaluation inside `rsd train` and by `rsd eval`; `evaluate_run`
-loads a checkpoint (networks only, not the replay buffer) and calls it. Every evaluation samples from its
+`evaluate_agent` is shared by the periodic evaluation inside `rsd train` and by `rsd eval` (rsd.cli.eval, which
+loads a checkpoint's networks, not its replay buffer, with `rsd.load`). Every evaluation samples from its
 own seeded generators inside a forked torch RNG, so evaluating never changes training.
 """
 
@@ -20,12 +20,12 @@ import numpy as np
 import polars as pl
 import torch
 
-from rsd.agent import load, population_of, sample_population
 from rsd.config import TrainConfig
 from rsd.envs import env_spec
 from rsd.evaluation.cover import CoverResult, Rollouts, cover_coords, rollout
 from rsd.evaluation.kitchen import KitchenResult, evaluation_skills, kitchen_tasks
 from rsd.evaluation.zeroshot import GoalResult, has_goals, reach_goals, variants_for
+from rsd.methods.population import population_of, sample_population
 from rsd.storage.results import (
     EVAL_FILE,
     EVAL_KEY,
@@ -41,7 +41,7 @@ from rsd.storage.runfiles import (
     write_parquet_checked,
 )
 from rsd.storage.runlog import RunDirError
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 #: Seeds of the evaluation streams (fixed, so every checkpoint of every run sees the same skills and goals).
 EVAL_ENV_SEED, EVAL_GOAL_SEED = 23456, 0
@@ -235,20 +235,3 @@ def store(run_path: Path, cfg: TrainConfig, outcome: EvalOutcome) -> None:
     replace_rows(run_path / EVAL_FILE, eval_rows(cfg, run, outcome), EVAL_KEY)
     if outcome.population is not None:
         replace_rows(run_path / POPULATION_FILE, population_rows(run, outcome), ("run", "epoch"))
-
-
-# ---------------------------------------------------------------- loading a checkpoint
-
-
-def evaluate_run(run_dir: str | Path, request: EvalRequest, *, epoch: int | None = None,
-                 device: str | None = None, pictures: bool = True) -> EvalOutcome:
-    """Evaluate one checkpoint of a run, store the rows in its folder and (optionally) draw the pictures."""
-    agent = load(run_dir, "latest" if epoch is None else epoch, device)
-    outcome = evaluate_agent(agent.config, agent.method, agent.sac, request, epoch=agent.epoch,
-                             env_steps=agent.env_steps, generator=agent.generator)
-    store(agent.run_dir, agent.config, outcome)
-    if pictures:
-        from rsd.viz.pictures import draw_evaluation
-
-        draw_evaluation(agent.run_dir, agent.config, agent.method, outcome)
-    return outcome

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from rsd.envs import ENV_NAMES, env_spec
 from rsd.evaluation.cover import Rollouts, pad_rows, rollout
 from rsd.storage.results import GOAL_PROTOCOLS, SUCCESS_RULES
-from rsd.training.collect import Collector
+from rsd.envs.collect import Collector
 
 #: Zero-shot variants of each method (the first is the one a summary reports).
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -117,7 +117,7 @@ def goal_skills(method: Any, variant: str, obs: torch.Tensor, goals: torch.Tenso
 
 
 class GoalPolicy:
-    """A `rsd.training.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
+    """A `rsd.envs.collect.Policy` that chooses the skill of each env's goal from its first observation (s_0).
 
     The collector's own skills are ignored. ``dynamic`` variants recompute the skill every step.
     """

@@ -6,6 +6,7 @@ from typing import Any
 
 import torch
 
+from rsd.config import METHODS
 from rsd.methods.base import Method
 from rsd.methods.dads import DADS
 from rsd.methods.diayn import DIAYN
@@ -13,8 +14,8 @@ from rsd.methods.lsd import LSD
 from rsd.methods.metra import METRA
 from rsd.methods.rsd import RSD, RSDDiscrete
 
-METHODS = ("rsd", "metra", "lsd", "diayn", "dads")
 _CLASSES: dict[str, type[Method]] = {"rsd": RSD, "metra": METRA, "lsd": LSD, "diayn": DIAYN, "dads": DADS}
+assert tuple(_CLASSES) == METHODS, "rsd.config.METHODS names the methods; each has its class here"
 
 
 def make_method(

@@ -45,10 +45,8 @@ def _standardised(x: Tensor) -> Tensor:
 
 
 class DiscreteSkillGenerator:
-    """The softmax skill generator of discrete RSD; the interface is :class:`rsd.methods.generator.SkillGenerator`'s."""
-
-    #: the trainer passes ``regret(z) -> (R, V)``
-    regret_returns_value = True
+    """The softmax skill generator of discrete RSD; the interface is :class:`rsd.methods.generator.SkillGenerator`'s,
+    with ``regret(z) -> (R, V)`` (rsd.training.skill_source.DiscreteRegretSkills passes both)."""
 
     def __init__(self, cfg: Any, skill_dim: int, seed: int, device: torch.device | str) -> None:
         if isinstance(skill_dim, bool) or not isinstance(skill_dim, (int, np.integer)) or skill_dim < 2:

@@ -233,12 +233,10 @@ class SkillGenerator:
 
     Once per epoch, before rollouts, the trainer calls :meth:`select_skills`; after rollouts it
     passes the ψ of each path's last observation to :meth:`record_final_states`. When the returned
-    selection has ``stage_ended`` the trainer snapshots its agent (π, Q1, Q2, log α) as the
-    "previous-stage" agent for the regret V_current − V_last (docs/reference.md §7.3 step 6).
+    selection has ``stage_ended`` the run's skill source (rsd.training.skill_source.ContinuousRegretSkills)
+    snapshots its agent (π, Q1, Q2, log α) as the "previous-stage" agent for the regret V_current − V_last
+    (docs/reference.md §7.3 step 6).
     """
-
-    #: the trainer passes ``regret(z) -> R`` (the discrete generator also wants the value V)
-    regret_returns_value = False
 
     def __init__(self, cfg: Any, skill_dim: int, seed: int, device: torch.device | str) -> None:
         if isinstance(skill_dim, bool) or not isinstance(skill_dim, (int, np.integer)) or skill_dim < 1:
@@ -427,8 +425,8 @@ class SkillGenerator:
         return means, stds
 
     def _uniform_population_entropy(self) -> float:
-        self._population.set_weights(np.ones(len(self._population)))
-        return float(self._population.entropy(ENTROPY_SAMPLES, ENTROPY_SEED))
+        # A read-only query: measuring leaves the weights the next draw (and the evaluation) reads as they are.
+        return float(self._population.uniform_entropy(ENTROPY_SAMPLES, ENTROPY_SEED))
 
     def _greedy_scores(self) -> np.ndarray:
         """w_j = max_{new_trial} log N_j − max_{last_trial} log N_j; an empty list's term is 0."""

@@ -25,6 +25,21 @@ def metra_constraint(phi_s: Tensor, phi_next: Tensor, dual_slack: float) -> Tens
     return torch.clamp(1.0 - (phi_next - phi_s).square().mean(dim=-1), max=dual_slack)
 
 
+def metra_phi_loss(reward: Tensor, constraint: Tensor, lam: Tensor) -> Tensor:
+    """−mean(r + λ̄·c) over the last axis, λ detached (φ's loss; a single run's [B], seeds together [n, B])."""
+    return -(reward + lam.detach() * constraint).mean(-1)
+
+
+def metra_metrics(loss_phi: Tensor, loss_lambda: Tensor | None, reward: Tensor, lam: Tensor | None,
+                  constraint_mean: Tensor | None) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    """(losses, extras) of one METRA representation step, as ``finalize_metrics`` takes them (without the dual,
+    LSD's: the φ loss and ``phi_reward`` only)."""
+    extras = {"phi_reward": reward.detach().mean(-1)}
+    if loss_lambda is None or lam is None or constraint_mean is None:
+        return {"phi": loss_phi}, extras
+    return {"phi": loss_phi, "lambda": loss_lambda}, extras | {"lambda": lam, "constraint": constraint_mean}
+
+
 class METRA(Method):
     """φ maximises mean(r + λ̄·c); log λ minimises log λ · mean(c̄) (docs/reference.md §5.1); unit-vector skills."""
 
@@ -66,22 +81,20 @@ class METRA(Method):
     def update_representation(self, batch: Batch) -> dict[str, float]:
         phi_s, phi_next = self._phi_pair(batch)
         reward = inner_product_reward(phi_s, phi_next, self._directions(batch.skills))
-        extras = {"phi_reward": reward.detach().mean()}
         if not self.dual_constraint:
             loss_phi = -reward.mean()
             gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
-            return finalize_metrics({"phi": loss_phi}, extras)
+            return finalize_metrics(*metra_metrics(loss_phi, None, reward, None, None))
 
         constraint = metra_constraint(phi_s, phi_next, self.cfg.dual_slack)
         lam = self.dual.value()
-        loss_phi = -(reward + lam.detach() * constraint).mean()
+        loss_phi = metra_phi_loss(reward, constraint, lam)
         gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
 
-        constraint_mean = constraint.detach().mean()
+        constraint_mean = constraint.detach().mean(-1)
         loss_lambda = self.dual.log * constraint_mean
         gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
-        extras |= {"lambda": lam, "constraint": constraint_mean}
-        return finalize_metrics({"phi": loss_phi, "lambda": loss_lambda}, extras)
+        return finalize_metrics(*metra_metrics(loss_phi, loss_lambda, reward, lam, constraint_mean))
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

@@ -44,9 +44,19 @@ def rsd_phi_terms(
 
 
 def rsd_phi_objective(terms: dict[str, Tensor], lam: Tensor, centring_weight: float) -> Tensor:
-    """J_φ = mean[direction + λ̄·constraint + w·centring] with λ̄ detached (maximised)."""
+    """J_φ = mean[direction + λ̄·constraint + w·centring] with λ̄ detached (maximised), over the last axis (a single
+    run's [B]; seeds trained together, [n, B] with λ [n, 1])."""
     per = terms["direction"] + lam.detach() * terms["constraint"] + centring_weight * terms["centring"]
-    return per.mean()
+    return per.mean(-1)
+
+
+def rsd_metrics(loss_phi: Tensor, loss_lambda: Tensor, lam: Tensor, constraint_mean: Tensor,
+                terms: dict[str, Tensor]) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    """(losses, extras) of one RSD representation step, as ``finalize_metrics`` takes them; means over the last
+    axis."""
+    return ({"phi": loss_phi, "lambda": loss_lambda},
+            {"lambda": lam, "constraint": constraint_mean, "direction": terms["direction"].detach().mean(-1),
+             "centring": terms["centring"].detach().mean(-1), "step_len": terms["step_len"].detach().mean(-1)})
 
 
 def rsd_reward(
@@ -97,19 +107,10 @@ class RSD(Method):
         loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)
         gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
 
-        constraint = terms["constraint"].detach().mean()
+        constraint = terms["constraint"].detach().mean(-1)
         loss_lambda = self.dual.log * constraint
         gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
-        return finalize_metrics(
-            {"phi": loss_phi, "lambda": loss_lambda},
-            {
-                "lambda": lam,
-                "constraint": constraint,
-                "direction": terms["direction"].detach().mean(),
-                "centring": terms["centring"].detach().mean(),
-                "step_len": terms["step_len"].detach().mean(),
-            },
-        )
+        return finalize_metrics(*rsd_metrics(loss_phi, loss_lambda, lam, constraint, terms))
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

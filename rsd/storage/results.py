@@ -48,6 +48,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from rsd._gym_ids import KITCHEN_TASKS
+from rsd.config import COVER_PROTOCOLS, SUCCESS_RULES  # noqa: F401  (part of the schema)
+
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.parquet"
 METRICS_CSV = "metrics.csv"
@@ -62,9 +65,7 @@ DISCARDED_DIR = "discarded"
 #: the tables that are written with a ``NAME.sha256`` checksum beside them (rsd.storage.runfiles)
 CHECKSUMMED_FILES = (METRICS_FILE, METRICS_CSV, EVAL_FILE, POPULATION_FILE)
 
-COVER_PROTOCOLS = ("authors", "metra")
 GOAL_PROTOCOLS = ("rsd", "metra-f", "metra-d", "lsd-f", "lsd-d", "diayn", "dads")
-SUCCESS_RULES = ("early-stop", "final-distance")
 
 
 def cover_column(protocol: str) -> str:
@@ -100,11 +101,6 @@ def population_schema() -> dict[str, Any]:
             "mean": pl.List(pl.Float64), "std": pl.List(pl.Float64)}
 
 
-#: The kitchen's seven tasks, in the order of the evaluation columns. The first six are METRA's kitchen score
-#: (its ``envs/lexa/mykitchen.py``, ``calc_eval_metrics``: bottom burner, light switch, slide cabinet, hinge
-#: cabinet, microwave, kettle); the top burner is Gymnasium-Robotics' seventh task. Here (not in the env) so
-#: that analysis reads eval.parquet's kitchen rows without importing MuJoCo.
-KITCHEN_TASKS: tuple[str, ...] = (
-    "bottom_burner", "light_switch", "slide_cabinet", "hinge_cabinet", "microwave", "kettle", "top_burner",
-)
+#: The kitchen's seven tasks, in the order of the evaluation columns (rsd._gym_ids, beside the built-in envs' table,
+#: so that analysis reads eval.parquet's kitchen rows without importing MuJoCo); the first six are METRA's score.
 KITCHEN_SCORED_TASKS: tuple[str, ...] = KITCHEN_TASKS[:6]

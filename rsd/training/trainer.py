@@ -19,6 +19,7 @@ import errno
 import math
 import time
 from pathlib import Path
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -59,8 +60,10 @@ from rsd.storage.results import (
 )
 from rsd.storage.runfiles import remove_stale_temporaries
 from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
-from rsd.training.collect import Collector
-from rsd.training.diagnostics import representation_spread, weight_evenness
+from rsd.envs.collect import Collector
+from rsd.training.diagnostics import representation_spread
+from rsd.training.callbacks import CallbackLike, EpochEnd, check_callbacks, epoch_end
+from rsd.training.skill_source import skill_source
 from rsd.training.timing import PartTimes
 
 #: The parts of an epoch its metrics row times (``time_<part>``).
@@ -136,8 +139,10 @@ class Trainer:
                          obs_type=cfg.obs_type, frame_stack=cfg.frame_stack, kitchen_control=cfg.kitchen_control)
         start_obs, _ = probe.reset()
         probe.close()
-        self.regret_s0 = torch.as_tensor(np.asarray(start_obs, np.float32), device=self.device)
-        self.last_agent: Any = None  # previous-stage snapshot (docs/reference.md §7.3 step 6); None = V_last ≡ 0
+        #: where each epoch's skills come from: the method's prior, or RSD's generator with its regret
+        self.skills = skill_source(cfg, self.method, self.agent, self.generator,
+                                   torch.as_tensor(np.asarray(start_obs, np.float32), device=self.device),
+                                   self.prior_rng)
         self.train_coverage = CoverageGrid(cell_size(cfg.env))
         self.epoch = 0
         self.buffer_ready = False
@@ -153,34 +158,6 @@ class Trainer:
         self.trained_with: list[int] | None = None
 
     # ---------------------------------------------------------------- one epoch
-    def regret(self, z: torch.Tensor) -> torch.Tensor:
-        """Reg(z) = V_current(z) − V_last(z) at the fixed start state (docs/reference.md §7.6)."""
-        s0 = self.regret_s0.expand(z.shape[0], -1)
-        value = self.agent.value(s0, z, self.cfg.gen_value_samples)
-        if self.last_agent is not None:
-            value = value - self.last_agent.value(s0, z, self.cfg.gen_value_samples)
-        return value
-
-    def regret_and_value(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(Reg(z), V_current(z)) at the fixed start state: what the discrete generator weighs."""
-        s0 = self.regret_s0.expand(z.shape[0], -1)
-        value = self.agent.value(s0, z, self.cfg.gen_value_samples)
-        if self.last_agent is None:
-            return value, value
-        return value - self.last_agent.value(s0, z, self.cfg.gen_value_samples), value
-
-    def choose_skills(self) -> tuple[np.ndarray, dict[str, float]]:
-        if self.generator is not None:
-            regret = self.regret_and_value if self.generator.regret_returns_value else self.regret
-            skills, info, stage_ended = self.generator.select_skills(self.buffer_ready, regret)
-            if stage_ended:
-                if hasattr(self.generator, "regret_coverage_diagnostic"):  # before the snapshot zeroes the regret
-                    info["regret_coverage_corr"] = self.generator.regret_coverage_diagnostic(regret)
-                self.last_agent = self.agent.snapshot()
-            # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
-            return np.asarray(skills, np.float32), {k: v for k, v in info.items() if not math.isnan(v)}
-        return self.method.prior_skills(self.cfg.trajectories_per_epoch, self.prior_rng), {}
-
     def run_epoch(self) -> dict[str, float]:
         times = PartTimes(EPOCH_PARTS)
         row = self.collect_epoch(times)
@@ -207,21 +184,17 @@ class Trainer:
         """The epoch before its gradient steps: skills, paths, buffer, coverage, final-state ψ's; its row so far."""
         cfg = self.cfg
         with times.part("generator"):
-            skills, row = self.choose_skills()
+            skills, row = self.skills.choose(self.buffer_ready)
         with times.part("collect"):
             paths = self.collector.collect(self.agent.act, skills, deterministic=False)
         self.buffer.add_paths(paths.obs, paths.next_obs, paths.actions, skills, paths.dones)
         # Path by path, so that each trajectory's new cells are known (RSD credits them to population members).
         new_cells = np.array([self.train_coverage.add(paths.xy[b, 1:]) for b in range(paths.num_paths)])
-        if self.generator is not None and hasattr(self.generator, "record_new_cells"):
-            self.generator.record_new_cells(skills, new_cells)
         # docs/reference.md §7.5: ψ of each path's last observation (the state before the final action), with φ
         # as it was before this epoch's updates; RSD's generator records it, every method logs its spread.
         final = self.method.represent(torch.as_tensor(paths.obs[:, -1], device=self.device)).float().cpu().numpy()
         diagnostics = representation_spread(final)
-        if self.generator is not None:
-            self.generator.record_final_states(final)
-            diagnostics["population_weight_evenness"] = weight_evenness(self.generator.population_weights())
+        diagnostics.update(self.skills.observe(skills, new_cells, final))
         row.update({k: v for k, v in diagnostics.items() if math.isfinite(v)})  # empty where undefined
         self.env_steps += paths.num_paths * paths.length
         self.buffer_ready = self.buffer_ready or len(self.buffer) >= cfg.min_buffer_size
@@ -261,6 +234,7 @@ class Trainer:
 
     # ---------------------------------------------------------------- checkpoints
     def state(self) -> dict[str, Any]:
+        skills = self.skills.state_dict()  # the skill source's: the prior stream, RSD's snapshot and generator
         return {
             "epoch": self.epoch,
             "env_steps": self.env_steps,
@@ -268,9 +242,7 @@ class Trainer:
             "buffer_ready": self.buffer_ready,
             "method": self.method.state_dict(),
             "agent": self.agent.state_dict(),
-            "last_agent": None if self.last_agent is None else snapshot_state(self.last_agent),
-            "generator": None if self.generator is None else self.generator.state_dict(),
-            "prior_rng": self.prior_rng.bit_generator.state,
+            **{key: skills[key] for key in ("last_agent", "generator", "prior_rng")},
             "env_rngs": [env.unwrapped.np_random.bit_generator.state for env in self.collector.envs],
             "torch_rng": torch.get_rng_state(),
             # The run's own GPU only: a resume on a machine with fewer visible GPUs must still restore it.
@@ -287,12 +259,7 @@ class Trainer:
         self.buffer_ready = bool(state["buffer_ready"])
         self.method.load_state_dict(state["method"])
         self.agent.load_state_dict(state["agent"])
-        if state["last_agent"] is not None:
-            self.last_agent = self.agent.snapshot()
-            load_snapshot_state(self.last_agent, state["last_agent"])
-        if self.generator is not None:
-            self.generator.load_state_dict(state["generator"])
-        self.prior_rng.bit_generator.state = state["prior_rng"]
+        self.skills.load_state_dict(state)
         for env, rng_state in zip(self.collector.envs, state["env_rngs"], strict=True):
             env.unwrapped.np_random.bit_generator.state = rng_state
         torch.set_rng_state(state["torch_rng"].cpu())
@@ -307,7 +274,9 @@ class Trainer:
                         config=self.cfg, trained_with=self.trained_with)
 
     # ---------------------------------------------------------------- the loop
-    def run(self, n_epochs: int) -> None:
+    def run(self, n_epochs: int, callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> None:
+        """Train until epoch ``n_epochs``; after each epoch the ``callbacks`` (rsd.training.callbacks), any of which
+        may stop the run early, checkpointed."""
         cfg = self.cfg
         steps_per_epoch = cfg.trajectories_per_epoch * cfg.max_path_length
         progress = Progress(total_env_steps=n_epochs * steps_per_epoch, initial_env_steps=self.env_steps,
@@ -321,12 +290,14 @@ class Trainer:
                     row = self.run_epoch()
                 except FloatingPointError as err:
                     raise self.diverged(err) from None
-                self.end_epoch(row, n_epochs, epoch_seconds=time.perf_counter() - t0,
-                               wall_seconds=time.perf_counter() - started, tensorboard=tensorboard)
+                checkpointed = self.end_epoch(row, n_epochs, epoch_seconds=time.perf_counter() - t0,
+                                              wall_seconds=time.perf_counter() - started, tensorboard=tensorboard)
                 progress.update(env_steps=self.env_steps, epoch=self.epoch, grad_steps=self.grad_steps,
                                 cover=self.last_cover)
                 if self.evaluated_now:
                     progress.summary(self.last_eval_summary)
+                if callbacks and self.ask_callbacks(callbacks, row, n_epochs, checkpointed):
+                    break
         finally:
             self.metrics.write()
             progress.close()
@@ -334,13 +305,30 @@ class Trainer:
                 tensorboard.close()
             self.collector.close()
 
+    def ask_callbacks(self, callbacks: Sequence[Callable[[EpochEnd], bool | None]], row: dict[str, float],
+                      n_epochs: int, checkpointed: bool) -> bool:
+        """Call every callback with the epoch just ended; True when one asked to stop (the epoch is then
+        checkpointed, so that a resume continues the run)."""
+        info = epoch_end(self.epoch, n_epochs, self.env_steps, self.grad_steps, row, self.evaluated_now,
+                         self.run_dir.path)
+        answers = [cb(info) for cb in callbacks]
+        if not any(answer is False for answer in answers):
+            return False
+        if not checkpointed:
+            self.metrics.write()
+            self.checkpoint()
+        print(f"stopped by a callback after epoch {self.epoch} of {n_epochs}; checkpointed: rsd train --resume "
+              f"{self.run_dir.path} continues it")
+        return True
+
     def diverged(self, err: FloatingPointError) -> TrainingDiverged:
         return TrainingDiverged(f"{err} in epoch {self.epoch + 1} ({self.cfg.precision}); stopping. The last good "
                                 f"checkpoint is kept in {self.run_dir.checkpoints}")
 
     def end_epoch(self, row: dict[str, float], n_epochs: int, *, epoch_seconds: float, wall_seconds: float,
-                  tensorboard: TensorBoardLog | None) -> None:
-        """After an epoch's updates: evaluate when due, check the losses, log the row, checkpoint when due.
+                  tensorboard: TensorBoardLog | None) -> bool:
+        """After an epoch's updates (their losses checked by ``metrics_to_host``): evaluate when due, log the row,
+        checkpoint when due (the return value says whether it did).
 
         ``wall_seconds`` is the time since this process started training (the run's earlier wall time is
         added). The evaluation's time counts into the epoch's ``time_epoch``.
@@ -354,10 +342,7 @@ class Trainer:
         spent = time.perf_counter() - t0
         row["time_epoch"] = epoch_seconds + spent
         row["wall_time"] = self.wall_time = self.wall_time_before + wall_seconds + spent
-        bad = [k for k, v in row.items() if k.startswith("loss") and not math.isfinite(float(v))]
-        if bad:
-            raise TrainingDiverged(f"non-finite {bad[0]} in epoch {self.epoch}; stopping. The last "
-                                   f"good checkpoint is kept in {self.run_dir.checkpoints}")
+        # Non-finite losses were caught where the epoch's metrics reached the host (rsd.optim.metrics_to_host).
         self.metrics.append(row, write=False)
         if tensorboard is not None:
             tensorboard.log(row, self.env_steps)
@@ -365,8 +350,10 @@ class Trainer:
             # Metrics first: a checkpoint never points past the rows on disk.
             self.metrics.write()
             self.checkpoint()
-        elif self.evaluated_now:
+            return True
+        if self.evaluated_now:
             self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
+        return False
 
 
 def native_cpu_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool | None:
@@ -396,23 +383,15 @@ def restore_cuda_rng(saved: Any, device: torch.device) -> None:
     torch.cuda.set_rng_state(saved.cpu(), device)
 
 
-def snapshot_state(snap: Any) -> dict[str, Any]:
-    return {"policy": snap.policy.state_dict(), "q": snap.q.state_dict(), "log_alpha": snap.log_alpha.clone()}
-
-
-def load_snapshot_state(snap: Any, d: dict[str, Any]) -> None:
-    snap.policy.load_state_dict(d["policy"])
-    snap.q.load_state_dict(d["q"])
-    snap.log_alpha = d["log_alpha"].to(snap.log_alpha.device)
-
-
 def epochs_for(cfg: TrainConfig) -> int:
     per_epoch = cfg.trajectories_per_epoch * cfg.max_path_length
     return max(1, math.ceil(cfg.total_env_steps / per_epoch))
 
 
-def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = False) -> Path:
-    """Train `cfg` (or continue the run in `resume_dir`) and return the run folder.
+def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = False,
+          callbacks: Sequence[CallbackLike] | None = None) -> Path:
+    """Train `cfg` (or continue the run in `resume_dir`) and return the run folder; ``callbacks`` are called
+    after every epoch and may stop the run early (rsd.training.callbacks).
 
     A resume never deletes what it cannot reproduce. It continues from the newest valid checkpoint after
     checking the run's own files (metrics, evaluations, population) against their checksums; rows after that
@@ -420,6 +399,7 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
     run holds anything, it stops with RunDirError and changes nothing; ``restart=True`` then trains from epoch
     0 after moving what the run held into ``discarded-TIME/`` inside the run folder (nothing is deleted).
     """
+    hooks = check_callbacks(callbacks)
     cfg = resolve(cfg)
     validate(cfg)
     if cfg.eval_zero_shot and cfg.eval_every and not env_spec(cfg.env).tasks and not has_goals(cfg.env):
@@ -439,7 +419,7 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
         run = RunDir.open(Path(resume_dir))
     with run.lock():
         try:
-            return _train_locked(cfg, run, resume=resume_dir is not None, restart=restart)
+            return _train_locked(cfg, run, resume=resume_dir is not None, restart=restart, callbacks=hooks)
         except KeyboardInterrupt:
             raise TrainingInterrupted([run.path]) from None
         except OSError as e:
@@ -448,9 +428,10 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
             raise RunWriteError(run.path, e) from e
 
 
-def _train_locked(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool) -> Path:
+def _train_locked(cfg: TrainConfig, run: RunDir, *, resume: bool, restart: bool,
+                  callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> Path:
     trainer = open_trainer(cfg, run, resume=resume, restart=restart)
-    trainer.run(epochs_for(cfg))
+    trainer.run(epochs_for(cfg), callbacks)
     if trainer.last_eval_summary:
         print(f"last evaluation: {trainer.last_eval_summary}")
     return run.path

@@ -47,10 +47,11 @@ from rsd.config import (
 )
 from rsd.dists import tanh_log_prob_from_standard
 from rsd.ensemble import EnsembleMLP
-from rsd.methods.metra import METRA, inner_product_reward, metra_constraint
-from rsd.methods.rsd import RSD, psi, rsd_phi_terms, rsd_reward
+from rsd.methods.metra import METRA, inner_product_reward, metra_constraint, metra_metrics, metra_phi_loss
+from rsd.methods.rsd import RSD, psi, rsd_metrics, rsd_phi_objective, rsd_phi_terms, rsd_reward
 from rsd.nets import LOG_STD_MAX, LOG_STD_MIN, MLP
-from rsd.optim import adam, deferred_metrics, metrics_to_host
+from rsd.optim import adam, deferred_metrics, metrics_to_host, named_metrics
+from rsd.sac import actor_loss, critic_loss, soft_target, temperature_loss, update_metrics
 from rsd.storage.checkpoint import valid_checkpoint_epochs
 from rsd.storage.runlog import Progress, RunDir, TensorBoardLog
 from rsd.training.timing import PartTimes
@@ -285,17 +286,18 @@ class StackedSAC:
         return action, tanh_log_prob_from_standard(noise, log_std, action)
 
     def step(self, b: Batch, rewards: Tensor, streams: Sequence[SeedStream]) -> dict[str, Tensor]:
+        """One :meth:`rsd.sac.SAC.update` per member, with its losses (rsd.sac's) over each member's [B]."""
         x = torch.cat([b.obs, b.skills], dim=-1)
         x_next = torch.cat([b.next_obs, b.skills], dim=-1)
         alpha = self.log_alpha.detach().exp()[:, None]
         with torch.no_grad():
             next_actions, next_log_pi = self._sample(x_next, streams)
             xa_next = torch.cat([x_next, next_actions], dim=-1)
-            target_min = torch.minimum(self.q1_target(xa_next), self.q2_target(xa_next)).squeeze(-1)
-            target = rewards + (target_min - alpha * next_log_pi) * self.gamma * (1.0 - b.dones)
+            target = soft_target(rewards, b.dones, self.q1_target(xa_next).squeeze(-1),
+                                 self.q2_target(xa_next).squeeze(-1), next_log_pi, alpha, self.gamma)
         xa = torch.cat([x, b.actions], dim=-1)
         q1, q2 = self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
-        loss_q = 0.5 * (q1 - target).square().mean(-1) + 0.5 * (q2 - target).square().mean(-1)
+        loss_q = critic_loss(q1, q2, target)
         _step(self.opt_q, loss_q.sum(), self.q_params, self.clip)
 
         # The actor needs ∂Q/∂a only (as SAC._actor_step).
@@ -304,21 +306,17 @@ class StackedSAC:
         try:
             actions, log_pi = self._sample(x, streams)
             xa_new = torch.cat([x, actions], dim=-1)
-            q_new = torch.minimum(self.q1(xa_new), self.q2(xa_new)).squeeze(-1)
-            loss_pi = (alpha * log_pi - q_new).mean(-1)
+            loss_pi = actor_loss(alpha, log_pi, self.q1(xa_new).squeeze(-1), self.q2(xa_new).squeeze(-1))
             _step(self.opt_pi, loss_pi.sum(), self.pi_params, self.clip)
         finally:
             self.q1.requires_grad_(True)
             self.q2.requires_grad_(True)
-        loss_alpha = -(self.log_alpha[:, None] * (log_pi.detach() + self.target_entropy)).mean(-1)
+        loss_alpha = temperature_loss(self.log_alpha[:, None], log_pi, self.target_entropy)
         _step(self.opt_alpha, loss_alpha.sum(), [self.log_alpha], self.clip)
         with torch.no_grad():
             torch._foreach_mul_(self.q_target_params, 1.0 - self.tau)
             torch._foreach_add_(self.q_target_params, self.q_params, alpha=self.tau)
-        # The keys and order of SAC.update's metrics.
-        return {"loss_q": loss_q, "loss_pi": loss_pi, "loss_alpha": loss_alpha,
-                "alpha": self.log_alpha.detach().exp(), "q_mean": q1.detach().mean(-1),
-                "log_pi": log_pi.detach().mean(-1), "reward_mean": rewards.mean(-1)}
+        return named_metrics(*update_metrics(loss_q, loss_pi, loss_alpha, self.log_alpha, q1, log_pi, rewards))
 
 
 class StackedPhi:
@@ -360,15 +358,14 @@ class StackedPhi:
             t = cfg.max_path_length
             psi_s, psi_next, psi_0 = (psi(p, t) for p in (phi[:, :n], phi[:, n:2 * n], phi[:, 2 * n:]))
             terms = rsd_phi_terms(psi_s, psi_next, psi_0, b.skills, t, cfg.dual_slack, cfg.repr_step_scale)
-            per = terms["direction"] + lam.detach()[:, None] * terms["constraint"] + cfg.centring_weight * terms["centring"]
-            loss_phi = -per.mean(-1)
+            loss_phi = -rsd_phi_objective(terms, lam[:, None], cfg.centring_weight)
             constraint = terms["constraint"]
         else:
             assert self.directions is not None
             phi = self.net(torch.cat([b.obs, b.next_obs], dim=1))
             reward = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
             constraint = metra_constraint(phi[:, :n], phi[:, n:], cfg.dual_slack)
-            loss_phi = -(reward + lam.detach()[:, None] * constraint).mean(-1)
+            loss_phi = metra_phi_loss(reward, constraint, lam[:, None])
         _step(self.opt_phi, loss_phi.sum(), list(self.net.parameters()), self.clip)
         constraint_mean = constraint.detach().mean(-1)
         loss_lambda = self.log_lambda * constraint_mean
@@ -383,16 +380,12 @@ class StackedPhi:
             else:
                 assert self.directions is not None
                 rewards = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
-        # The keys and order of RSD's / METRA's update_representation metrics.
+        # The metrics of RSD's / METRA's update_representation, from the same definitions.
         if self.is_rsd:
-            metrics = {"loss_phi": loss_phi, "loss_lambda": loss_lambda, "lambda": lam.detach(),
-                       "constraint": constraint_mean, "direction": terms["direction"].detach().mean(-1),
-                       "centring": terms["centring"].detach().mean(-1),
-                       "step_len": terms["step_len"].detach().mean(-1)}
+            parts = rsd_metrics(loss_phi, loss_lambda, lam.detach(), constraint_mean, terms)
         else:
-            metrics = {"loss_phi": loss_phi, "loss_lambda": loss_lambda, "phi_reward": reward.detach().mean(-1),
-                       "lambda": lam.detach(), "constraint": constraint_mean}
-        return metrics, rewards
+            parts = metra_metrics(loss_phi, loss_lambda, reward, lam.detach(), constraint_mean)
+        return named_metrics(*parts), rewards
 
 
 # ---------------------------------------------------------------- the group

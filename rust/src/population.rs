@@ -636,6 +636,17 @@ impl Population {
         let lp = self.log_prob(&z)?;
         Ok(-lp.iter().sum::<f64>() / n_samples as f64)
     }
+
+    /// [`Population::entropy`] of the mixture with equal weights, leaving this population's weights as they
+    /// are (a read-only query: the weights a later draw uses are never changed by measuring).
+    pub fn uniform_entropy(&self, n_samples: usize, seed: u64) -> CoreResult<f64> {
+        if self.is_empty() {
+            return core_err!("population is empty: the entropy needs at least one member");
+        }
+        let mut uniform = self.clone();
+        uniform.set_weights(&vec![1.0; self.len()])?;
+        uniform.entropy(n_samples, seed)
+    }
 }
 
 #[cfg(test)]
@@ -986,6 +997,25 @@ mod tests {
             p.sample(100, 7, None).unwrap(),
             p.sample_with_components(100, 7, None).unwrap().0
         );
+    }
+
+    #[test]
+    fn uniform_entropy_leaves_the_weights_and_equals_the_entropy_under_equal_weights() {
+        let mut p = pop2();
+        p.add(&[0.0, 0.0], &[0.2, 0.2]).unwrap();
+        p.add(&[0.8, -0.5], &[0.1, 0.3]).unwrap();
+        p.set_weights(&[3.0, 1.0]).unwrap();
+        let before = p.weights().to_vec();
+        let measured = p.uniform_entropy(5_000, 9).unwrap();
+        assert_eq!(p.weights(), &before[..]);
+        let mut equal = p.clone();
+        equal.set_weights(&[1.0, 1.0]).unwrap();
+        assert_eq!(measured, equal.entropy(5_000, 9).unwrap());
+        assert_ne!(measured, p.entropy(5_000, 9).unwrap());
+        assert!(Population::new(2, 5, 0.1, 0.1)
+            .unwrap()
+            .uniform_entropy(10, 0)
+            .is_err());
     }
 
     #[test]

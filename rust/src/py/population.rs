@@ -321,6 +321,19 @@ impl Population {
         Ok(py.detach(|| inner.entropy(n, seed))?)
     }
 
+    /// `entropy` of the mixture with equal weights; the population's own weights are left as they are.
+    fn uniform_entropy(
+        &self,
+        py: Python<'_>,
+        n_samples: &Bound<'_, PyAny>,
+        seed: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
+        let inner = self.inner.read(py);
+        let n = count_arg(n_samples, "n_samples")?;
+        let seed = non_negative_int(seed, "seed")?;
+        Ok(py.detach(|| inner.uniform_entropy(n, seed))?)
+    }
+
     /// A JSON-serialisable snapshot (plain lists, floats and ints) for checkpoints.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let inner = self.inner.read(py);
