@@ -489,3 +489,19 @@ def test_bad_input_is_refused_with_the_argument_named(call, exc: type[Exception]
 def test_empty_population_operations_say_it_is_empty(call) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match="empty"):
         call(Population(2, 4))
+
+
+def test_uniform_entropy_is_a_read_only_query():
+    """The entropy of the equal-weight mixture, without changing the weights the next draw uses."""
+    p = Population(2, 5, 0.1, 0.1)
+    p.add([0.0, 0.0], [0.2, 0.2])
+    p.add([0.8, -0.5], [0.1, 0.3])
+    p.set_weights([3.0, 1.0])
+    measured = p.uniform_entropy(2_000, 4)
+    assert p.weights().tolist() == [0.75, 0.25]
+    p.set_weights([1.0, 1.0])
+    assert measured == p.entropy(2_000, 4)
+    with pytest.raises(ValueError):
+        p.uniform_entropy(0, 4)
+    with pytest.raises(ValueError):
+        Population(2, 5, 0.1, 0.1).uniform_entropy(10, 0)

@@ -129,6 +129,21 @@ impl Population {
     fn scores_vector(core: &Core, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
         float_vector(obj, name, Some(core.len()))
     }
+
+    /// The checked arguments of both entropy queries, then `query` without the GIL.
+    fn entropy_query(
+        &self,
+        py: Python<'_>,
+        n_samples: &Bound<'_, PyAny>,
+        seed: &Bound<'_, PyAny>,
+        query: fn(&Core, usize, u64) -> crate::error::CoreResult<f64>,
+    ) -> PyResult<f64> {
+        let inner = self.inner.read(py);
+        let n = count_arg(n_samples, "n_samples")?;
+        let seed = non_negative_int(seed, "seed")?;
+        let core = &*inner;
+        Ok(py.detach(|| query(core, n, seed))?)
+    }
 }
 
 #[pymethods]
@@ -315,10 +330,7 @@ impl Population {
         n_samples: &Bound<'_, PyAny>,
         seed: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
-        let inner = self.inner.read(py);
-        let n = count_arg(n_samples, "n_samples")?;
-        let seed = non_negative_int(seed, "seed")?;
-        Ok(py.detach(|| inner.entropy(n, seed))?)
+        self.entropy_query(py, n_samples, seed, Core::entropy)
     }
 
     /// `entropy` of the mixture with equal weights; the population's own weights are left as they are.
@@ -328,10 +340,7 @@ impl Population {
         n_samples: &Bound<'_, PyAny>,
         seed: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
-        let inner = self.inner.read(py);
-        let n = count_arg(n_samples, "n_samples")?;
-        let seed = non_negative_int(seed, "seed")?;
-        Ok(py.detach(|| inner.uniform_entropy(n, seed))?)
+        self.entropy_query(py, n_samples, seed, Core::uniform_entropy)
     }
 
     /// A JSON-serialisable snapshot (plain lists, floats and ints) for checkpoints.
