@@ -18,8 +18,8 @@ from __future__ import annotations
 import errno
 import math
 import time
-from pathlib import Path
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -61,8 +61,8 @@ from rsd.storage.results import (
 from rsd.storage.runfiles import remove_stale_temporaries
 from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
 from rsd.envs.collect import Collector
-from rsd.training.diagnostics import representation_spread
 from rsd.training.callbacks import CallbackLike, EpochEnd, check_callbacks, epoch_end
+from rsd.training.diagnostics import representation_spread
 from rsd.training.skill_source import skill_source
 from rsd.training.timing import PartTimes
 
