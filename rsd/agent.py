@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from rsd.config import TrainConfig
+from rsd.methods.population import population_of, sample_population
 from rsd.seeds import GENERATOR_STREAM, stream_seed
 from rsd.storage.checkpoint import (
     CheckpointError,
@@ -29,7 +30,6 @@ from rsd.storage.checkpoint import (
     list_checkpoints,
     load_checkpoint,
 )
-from rsd.methods.population import population_of, sample_population
 from rsd.storage.runlog import RunDir
 
 
@@ -40,9 +40,9 @@ def build_agent(cfg: TrainConfig, obs_dim: int, action_dim: int, device: torch.d
     draws from torch's RNG: a run's initial weights depend on it.
     """
     from rsd.methods import make_method
-    from rsd.nets import compile_networks
     from rsd.methods.discrete_generator import DiscreteSkillGenerator
     from rsd.methods.generator import SkillGenerator
+    from rsd.nets import compile_networks
     from rsd.sac import SAC
 
     device = torch.device(device)

@@ -21,9 +21,8 @@ Any other Gymnasium env with ``Box`` spaces trains too: :func:`register` it (or 
 
 from __future__ import annotations
 
-from typing import Any
-
 import functools
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -80,8 +79,7 @@ for _name, (_gid, _entry, _kwargs) in BUILTIN_ENVS.items():
 ENV_NAMES: tuple[str, ...] = builtin_names()
 
 #: name → (observation size, action size) of the built-in envs, as the table above.
-ENV_DIMS: dict[str, tuple[int, int]] = {name: spec.dims for name in ENV_NAMES
-                                        if (spec := lookup(name)) is not None and spec.dims is not None}
+ENV_DIMS: dict[str, tuple[int, int]] = {name: _BUILTIN_TRAITS[name]["dims"] for name in ENV_NAMES}
 
 
 #: The envs that also render pixel observations (``obs_type="pixels"``).

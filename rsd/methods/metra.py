@@ -30,13 +30,14 @@ def metra_phi_loss(reward: Tensor, constraint: Tensor, lam: Tensor) -> Tensor:
     return -(reward + lam.detach() * constraint).mean(-1)
 
 
-def metra_metrics(loss_phi: Tensor, loss_lambda: Tensor | None, reward: Tensor, lam: Tensor | None,
-                  constraint_mean: Tensor | None) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
-    """(losses, extras) of one METRA representation step, as ``finalize_metrics`` takes them (without the dual,
-    LSD's: the φ loss and ``phi_reward`` only)."""
+def metra_metrics(loss_phi: Tensor, reward: Tensor, dual: tuple[Tensor, Tensor, Tensor] | None = None
+                  ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    """(losses, extras) of one METRA representation step, as ``finalize_metrics`` takes them; ``dual`` is
+    (λ's loss, λ, the constraint's mean), None without the dual (LSD: the φ loss and ``phi_reward`` only)."""
     extras = {"phi_reward": reward.detach().mean(-1)}
-    if loss_lambda is None or lam is None or constraint_mean is None:
+    if dual is None:
         return {"phi": loss_phi}, extras
+    loss_lambda, lam, constraint_mean = dual
     return {"phi": loss_phi, "lambda": loss_lambda}, extras | {"lambda": lam, "constraint": constraint_mean}
 
 
@@ -84,7 +85,7 @@ class METRA(Method):
         if not self.dual_constraint:
             loss_phi = -reward.mean()
             gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
-            return finalize_metrics(*metra_metrics(loss_phi, None, reward, None, None))
+            return finalize_metrics(*metra_metrics(loss_phi, reward))
 
         constraint = metra_constraint(phi_s, phi_next, self.cfg.dual_slack)
         lam = self.dual.value()
@@ -94,7 +95,7 @@ class METRA(Method):
         constraint_mean = constraint.detach().mean(-1)
         loss_lambda = self.dual.log * constraint_mean
         gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
-        return finalize_metrics(*metra_metrics(loss_phi, loss_lambda, reward, lam, constraint_mean))
+        return finalize_metrics(*metra_metrics(loss_phi, reward, (loss_lambda, lam, constraint_mean)))
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

@@ -2,10 +2,10 @@
 of Stable-Baselines3's.
 
 The loop ends an epoch in a fixed order (its losses already checked for non-finite values): the evaluation when
-one is due, the metrics row logged, the checkpoint when one is due, then every callback in the order given. A callback sees the
-epoch's row (what ``metrics.parquet`` holds for it) and may stop training: return ``False`` and the run stops
-after this epoch, with a checkpoint of it written, so that ``rsd train --resume`` continues it later. A
-callback that raises stops the run with its error; the checkpoints written so far are kept.
+one is due, the metrics row logged, the checkpoint when one is due, then every callback in the order given. A
+callback sees the epoch's row (what ``metrics.parquet`` holds for it) and may stop training: return ``False``
+and the run stops after this epoch, with a checkpoint of it written, so that ``rsd train --resume`` continues it
+later. A callback that raises stops the run with its error; the checkpoints written so far are kept.
 
 Callbacks run in the training process and see only copies, so they cannot change what the run trains or
 stores, and a run trained with callbacks resumes like any other (they are not recorded in the run folder).

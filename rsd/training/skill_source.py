@@ -43,7 +43,7 @@ class SkillSource:
         return {}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"prior_rng": self.rng.bit_generator.state, "last_agent": None, "generator": None}
+        return {"last_agent": None, "generator": None, "prior_rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.rng.bit_generator.state = state["prior_rng"]
@@ -64,23 +64,29 @@ class RegretSkills(SkillSource):
         #: the agent as it was when the previous stage ended (docs/reference.md §7.3 step 6); None: V_last ≡ 0
         self.last_agent: Any = None
 
-    def _values(self, z: Tensor) -> tuple[Tensor, Tensor | None]:
+    def regret_and_value(self, z: Tensor) -> tuple[Tensor, Tensor]:
+        """(Reg(z), V_current(z)) at the fixed start state: Reg(z) = V_current(z) − V_last(z)
+        (docs/reference.md §7.6)."""
         s0 = self.start_obs.expand(z.shape[0], -1)
         value = self.agent.value(s0, z, self.value_samples)
-        last = None if self.last_agent is None else self.last_agent.value(s0, z, self.value_samples)
-        return value, last
+        if self.last_agent is None:
+            return value, value
+        return value - self.last_agent.value(s0, z, self.value_samples), value
 
     def regret(self, z: Tensor) -> Tensor:
-        """Reg(z) = V_current(z) − V_last(z) at the fixed start state (docs/reference.md §7.6)."""
-        value, last = self._values(z)
-        return value if last is None else value - last
+        """Reg(z) at the fixed start state."""
+        return self.regret_and_value(z)[0]
+
+    def generator_regret(self, z: Tensor) -> Any:
+        """What the generator's ``select_skills`` is given: Reg(z) (the discrete generator: also V(z))."""
+        return self.regret(z)
 
     def stage_ended(self, info: dict[str, float]) -> None:
         """The snapshot for the next stage's regret (after what must be measured against the old one)."""
         self.last_agent = self.agent.snapshot()
 
     def choose(self, buffer_ready: bool) -> tuple[np.ndarray, dict[str, float]]:
-        skills, info, ended = self.generator.select_skills(buffer_ready, self.regret)
+        skills, info, ended = self.generator.select_skills(buffer_ready, self.generator_regret)
         if ended:
             self.stage_ended(info)
         # The generator reports NaN for what it did not compute this epoch: leave those cells empty.
@@ -121,16 +127,8 @@ class DiscreteRegretSkills(RegretSkills):
     """RSD with discrete skills (:class:`rsd.methods.discrete_generator.DiscreteSkillGenerator`), whose update
     weighs each skill by its regret and by its current value: both are handed to it."""
 
-    def regret_and_value(self, z: Tensor) -> tuple[Tensor, Tensor]:
-        """(Reg(z), V_current(z)) at the fixed start state."""
-        value, last = self._values(z)
-        return (value if last is None else value - last), value
-
-    def choose(self, buffer_ready: bool) -> tuple[np.ndarray, dict[str, float]]:
-        skills, info, ended = self.generator.select_skills(buffer_ready, self.regret_and_value)
-        if ended:
-            self.stage_ended(info)
-        return np.asarray(skills, np.float32), {k: v for k, v in info.items() if not math.isnan(v)}
+    def generator_regret(self, z: Tensor) -> Any:
+        return self.regret_and_value(z)
 
 
 def skill_source(cfg: Any, method: Any, agent: Any, generator: Any, start_obs: Tensor,

@@ -234,7 +234,6 @@ class Trainer:
 
     # ---------------------------------------------------------------- checkpoints
     def state(self) -> dict[str, Any]:
-        skills = self.skills.state_dict()  # the skill source's: the prior stream, RSD's snapshot and generator
         return {
             "epoch": self.epoch,
             "env_steps": self.env_steps,
@@ -242,7 +241,7 @@ class Trainer:
             "buffer_ready": self.buffer_ready,
             "method": self.method.state_dict(),
             "agent": self.agent.state_dict(),
-            **{key: skills[key] for key in ("last_agent", "generator", "prior_rng")},
+            **self.skills.state_dict(),  # RSD's snapshot and generator, the prior stream
             "env_rngs": [env.unwrapped.np_random.bit_generator.state for env in self.collector.envs],
             "torch_rng": torch.get_rng_state(),
             # The run's own GPU only: a resume on a machine with fewer visible GPUs must still restore it.

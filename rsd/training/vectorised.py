@@ -384,7 +384,7 @@ class StackedPhi:
         if self.is_rsd:
             parts = rsd_metrics(loss_phi, loss_lambda, lam.detach(), constraint_mean, terms)
         else:
-            parts = metra_metrics(loss_phi, loss_lambda, reward, lam.detach(), constraint_mean)
+            parts = metra_metrics(loss_phi, reward, (loss_lambda, lam.detach(), constraint_mean))
         return named_metrics(*parts), rewards
 
 
