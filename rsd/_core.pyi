@@ -154,10 +154,14 @@ class Population:
     def __new__(
         cls, dim: int, max_size: int, dedup_threshold: float = 0.1, min_weight_factor: float = 0.1
     ) -> Population: ...
-    def add(self, mean: npt.ArrayLike, std: npt.ArrayLike) -> int | None:
+    def add(
+        self, mean: npt.ArrayLike, std: npt.ArrayLike, generator_mean: npt.ArrayLike | None = None
+    ) -> int | None:
         """Add a component (``mean``, ``std``: 1-D, length ``dim``, std > 0). Returns its new id, or
         None when some member's mean is closer than ``dedup_threshold`` (Euclidean, strict ``<``).
-        Raises ValueError when the population is full. Weights become uniform."""
+        ``generator_mean``: the pre-tanh mean mu_j of the generator that proposed it (default
+        ``mean``), kept with the member. Raises ValueError when the population is full. Weights
+        become uniform."""
     def remove(self, id: int) -> None:
         """Remove the member with this id (ValueError if unknown). Weights become uniform."""
     def remove_lowest(self, scores: npt.ArrayLike) -> int:
@@ -172,6 +176,8 @@ class Population:
         """Component means, float64 [K, dim]."""
     def stds(self) -> npt.NDArray[np.float64]:
         """Component standard deviations, float64 [K, dim]."""
+    def generator_means(self) -> npt.NDArray[np.float64]:
+        """Each member's generator mean (``add``'s ``generator_mean``), float64 [K, dim]."""
     def weights(self) -> npt.NDArray[np.float64]:
         """Mixture weights, float64 [K], summing to 1."""
     def ids(self) -> npt.NDArray[np.int64]:
@@ -208,8 +214,9 @@ class Population:
         """``entropy`` of the mixture with equal weights; the population's own weights are left unchanged."""
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable snapshot (plain lists/floats/ints) with ``"format": "rsd.Population"``
-        and ``"version": 1``."""
+        and ``"version": 2``."""
     @staticmethod
     def from_dict(d: dict[str, Any]) -> Population:
-        """Rebuild from ``to_dict()`` output; ValueError naming the bad key otherwise."""
+        """Rebuild from ``to_dict()`` output; ValueError naming the bad key otherwise. A version-1
+        snapshot (no ``generator_means``) reads with each member's generator mean = its mean."""
     def __reduce__(self) -> tuple[Any, ...]: ...

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -173,15 +174,15 @@ class TrainConfig:
         "METRA/LSD/RSD use zero-centred one-hot in the inner product, DIAYN a categorical discriminator, RSD a "
         "softmax generator; DADS is continuous only; docs/reference.md §9.4)", "updates"
     )
-    skill_dim: int = _f(0, "d: skill dimension; 0 = auto (2 for pointmaze-*, 4 for the ant envs, 24 for kitchen; docs/reference.md §10, §15.2)", "updates")
+    skill_dim: int | None = _f(None, "d: skill dimension; auto: 2 for pointmaze-*, 4 for the ant envs, 24 for kitchen, a user env's registered skill_dim (docs/reference.md §10, §15.2)", "updates")
     lr_policy: float = _f(1e-4, "Adam lr of the policy π (docs/reference.md §2)", "updates")
     lr_q: float = _f(1e-4, "Adam lr of the twin Q (docs/reference.md §2)", "updates")
     lr_alpha: float = _f(
         1e-4, "Adam lr of log α (docs/reference.md §2, §6.2); 0 = α stays at alpha_init (METRA's kitchen recipe, "
         "its --sac_lr_a -1)", "updates"
     )
-    lr_phi: float = _f(
-        0.0, "Adam lr of the encoder φ (DADS: of its skill dynamics); 0 = auto: 1e-3 (RSD's code, docs/reference.md "
+    lr_phi: float | None = _f(
+        None, "Adam lr of the encoder φ (DADS: of its skill dynamics); auto: 1e-3 (RSD's code, docs/reference.md "
         "§2, §15.1), for the baselines 1e-3 with baseline_settings=shared and 1e-4 (METRA's code) with own", "updates"
     )
     lr_dual: float = _f(1e-4, "Adam lr of log λ (docs/reference.md §5.1)", "updates")
@@ -189,11 +190,11 @@ class TrainConfig:
     tau: float = _f(0.005, "Polyak rate of the target Qs (docs/reference.md §6.2)", "updates")
     alpha_init: float = _f(0.01, "initial SAC temperature α₀ (docs/reference.md §2, §6.2)", "updates")
     target_entropy_coef: float = _f(1.0, "target entropy H̄ = −A/2 · coef (docs/reference.md §6.2)", "updates")
-    grad_clip_norm: float = _f(
-        -1.0, "global grad-norm clip of every update; −1 = auto (3 for rsd, 0 = off for baselines; docs/reference.md §2)", "updates"
+    grad_clip_norm: float | None = _f(
+        None, "global grad-norm clip of every update; 0 = off; auto: 3 for rsd, off for the baselines (docs/reference.md §2)", "updates"
     )
-    dual_lambda_init: float = _f(
-        0.0, "initial dual λ₀; 0 = auto (20 for rsd, 30 for metra, 20 otherwise/unused; docs/reference.md §2, §9.1)", "updates"
+    dual_lambda_init: float | None = _f(
+        None, "initial dual λ₀; auto: 20 for rsd, 30 for metra, 20 otherwise/unused (docs/reference.md §2, §9.1)", "updates"
     )
     dual_slack: float = _f(1e-3, "ε of the dual constraint (applied as ε/T for rsd; docs/reference.md §5, §9.1)", "updates")
 
@@ -246,8 +247,13 @@ FIELDS: tuple[dataclasses.Field[Any], ...] = dataclasses.fields(TrainConfig)
 FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in FIELDS)
 FIELD_DOCS: dict[str, str] = {f.name: f.metadata["doc"] for f in FIELDS}
 FIELD_GROUPS: dict[str, str] = {f.name: f.metadata["group"] for f in FIELDS}
+_HINTS = {name: t for name, t in typing.get_type_hints(TrainConfig).items() if name in FIELD_DOCS}
+#: The fields whose value may be None: "auto", a value :func:`resolve` fills in from the method and env.
+AUTO_FIELDS: frozenset[str] = frozenset(n for n, t in _HINTS.items() if type(None) in typing.get_args(t))
+#: Each field's type (for an auto field, the type of its resolved value).
 FIELD_TYPES: dict[str, type] = {
-    name: t for name, t in typing.get_type_hints(TrainConfig).items() if name in FIELD_DOCS
+    name: next(a for a in typing.get_args(t) if a is not type(None)) if name in AUTO_FIELDS else t
+    for name, t in _HINTS.items()
 }
 GROUP_TITLES: dict[str, str] = {
     "run": "run",
@@ -257,6 +263,23 @@ GROUP_TITLES: dict[str, str] = {
     "generator": "RSD skill generator",
     "baselines": "baselines",
 }
+
+
+@functools.cache
+def _section_type(group: str, extra: tuple[tuple[str, type], ...]) -> type:
+    fields = [(name, _HINTS[name]) for name in FIELD_NAMES if FIELD_GROUPS[name] == group]
+    return dataclasses.make_dataclass(f"{group.title()}Settings", [*fields, *extra], frozen=True)
+
+
+def section(cfg: Any, group: str, **extra: Any) -> Any:
+    """The fields of one group of :data:`GROUP_TITLES` in ``cfg`` (plus ``extra`` values), as a frozen record:
+    what one owner reads (the generator reads its ``generator`` group), with each field declared once, here in
+    :class:`TrainConfig`."""
+    if group not in GROUP_TITLES:
+        raise KeyError(f"unknown config group {group!r}; groups: {', '.join(GROUP_TITLES)}")
+    kind = _section_type(group, tuple((k, type(v)) for k, v in extra.items()))
+    names = [f.name for f in dataclasses.fields(kind) if f.name not in extra]
+    return kind(**{name: getattr(cfg, name) for name in names}, **extra)
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "method": METHODS,
@@ -359,8 +382,13 @@ def make_config(preset: str = "cpu", method: str = "rsd", env: str = "pointmaze-
     return TrainConfig(**values)
 
 
-#: The value of each field that means "auto" (resolved by :func:`auto_value`).
-AUTO_MARKERS: dict[str, Any] = {"kitchen_control": "", "skill_dim": 0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0, "lr_phi": 0.0}
+#: The value of each field that means "auto" (resolved by :func:`auto_value`): None, and for the one string field
+#: the empty string (unset).
+AUTO_MARKERS: dict[str, Any] = {"kitchen_control": "", **dict.fromkeys(sorted(AUTO_FIELDS))}
+#: How configs written before "auto" was None spelled it, numbers that could be mistaken for values (lr_phi 0
+#: was auto while grad_clip_norm 0 is off): :func:`from_dict` reads them as auto, and :func:`config_hash` hashes
+#: an unresolved auto as them, so stored configs keep their meaning and their hashes.
+LEGACY_AUTO_MARKERS: dict[str, Any] = {"skill_dim": 0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0, "lr_phi": 0.0}
 #: φ's learning rate in RSD's code (all methods there) and in METRA's code (its common_lr).
 RSD_CODE_LR_PHI = 1e-3
 METRA_CODE_LR_PHI = 1e-4
@@ -405,8 +433,8 @@ def resolve(cfg: TrainConfig) -> TrainConfig:
             _user_env(cfg.env, cfg.env_import)
         except ConfigError:
             pass  # left for validate() to name
-    for name, marker in AUTO_MARKERS.items():
-        if getattr(cfg, name) == marker:
+    for name in AUTO_MARKERS:
+        if is_auto(cfg, name):
             try:
                 changes[name] = auto_value(name, cfg.method, cfg.env, cfg.baseline_settings)
             except ConfigError:
@@ -414,12 +442,17 @@ def resolve(cfg: TrainConfig) -> TrainConfig:
     return dataclasses.replace(cfg, **changes)
 
 
-def resolved(cfg: Any, name: str) -> Any:
-    """``cfg.<name>``, which must not be its "auto" marker: networks are built from resolved configs only."""
+def is_auto(cfg: Any, name: str) -> bool:
+    """Whether ``cfg.<name>`` is still "auto" (its :data:`AUTO_MARKERS` value)."""
     value = getattr(cfg, name)
-    if value == AUTO_MARKERS[name]:
-        raise ValueError(f"{name} is still 'auto' ({value!r}); build networks from rsd.config.resolve(cfg)")
-    return value
+    return value is None if AUTO_MARKERS[name] is None else value == AUTO_MARKERS[name]
+
+
+def resolved(cfg: Any, name: str) -> Any:
+    """``cfg.<name>``, which must not be "auto": networks are built from resolved configs only."""
+    if is_auto(cfg, name):
+        raise ValueError(f"{name} is still auto; build networks from rsd.config.resolve(cfg)")
+    return getattr(cfg, name)
 
 
 # ---------------------------------------------------------------- validation
@@ -474,6 +507,10 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     if cfg.preset not in PRESETS:
         raise _unknown("preset", cfg.preset, PRESETS)
     cfg = resolve(cfg)
+    for name in sorted(AUTO_FIELDS):
+        if getattr(cfg, name) is None:
+            raise ConfigError(f"{name} is auto, which has no value for method {cfg.method!r} on env {cfg.env!r}; "
+                              f"give --set {name}=VALUE")
     for name, choices in _CHOICES.items():
         value = getattr(cfg, name)
         if value not in choices:
@@ -527,7 +564,7 @@ def _check_user_env(cfg: TrainConfig) -> None:
     spec = _user_env(cfg.env, cfg.env_import)
     from rsd.envs.registry import EnvError, make_user_env
 
-    if cfg.skill_dim == AUTO_MARKERS["skill_dim"]:
+    if cfg.skill_dim is None:
         auto_value("skill_dim", cfg.method, cfg.env)  # a clear error when the registration gives none
     try:
         env = make_user_env(spec, 0, 1)
@@ -749,8 +786,11 @@ def _type_name(t: type) -> str:
 
 
 def _check_type(name: str, value: Any) -> Any:
-    """``value`` if it has ``name``'s type (an int is accepted, and converted, for a float field)."""
+    """``value`` if it has ``name``'s type (an int is accepted, and converted, for a float field; None, for auto,
+    by an auto field)."""
     expected = FIELD_TYPES[name]
+    if value is None and name in AUTO_FIELDS:
+        return None
     is_int = isinstance(value, int) and not isinstance(value, bool)
     if expected is bool:
         ok = isinstance(value, bool)
@@ -761,7 +801,8 @@ def _check_type(name: str, value: Any) -> Any:
     else:
         ok = isinstance(value, str)
     if not ok:
-        raise ConfigError(f"{name} must be {_type_name(expected)}; got {value!r} ({type(value).__name__})")
+        auto = " or None (auto)" if name in AUTO_FIELDS else ""
+        raise ConfigError(f"{name} must be {_type_name(expected)}{auto}; got {value!r} ({type(value).__name__})")
     return float(value) if expected is float else value
 
 
@@ -773,6 +814,8 @@ def parse_value(name: str, text: str) -> Any:
     """Parse the string ``text`` as the value of field ``name`` (ConfigError on an unknown key or bad value)."""
     _check_key(name)
     expected = FIELD_TYPES[name]
+    if name in AUTO_FIELDS and text.strip().lower() == "auto":
+        return None
     if expected is str:
         return text
     if expected is bool:
@@ -835,6 +878,7 @@ def from_dict(data: dict[str, Any]) -> TrainConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"a config must be a JSON object; got {type(data).__name__}")
     values = {k: v for k, v in LEGACY_VALUES.items() if k not in data}
+    data = {k: None if k in LEGACY_AUTO_MARKERS and _same(v, LEGACY_AUTO_MARKERS[k]) else v for k, v in data.items()}
     if "kitchen_control" not in data and data.get("env") == "kitchen":
         values["kitchen_control"] = LEGACY_KITCHEN_CONTROL  # the only control before the field existed
     for key, value in data.items():
@@ -870,10 +914,16 @@ def hashed_fields() -> tuple[str, ...]:
     return tuple(n for n in FIELD_NAMES if n not in RESUME_MUTABLE_FIELDS)
 
 
+def _same(value: Any, marker: Any) -> bool:
+    """``value == marker`` for a JSON number (never for a boolean, which Python also compares equal to 0)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and value == marker
+
+
 def config_hash(cfg: TrainConfig) -> str:
     """sha256 (hex) of the resolved values of :func:`hashed_fields` (auto and explicit values hash alike)."""
     resolved = resolve(cfg)
     values = {name: getattr(resolved, name) for name in hashed_fields()}
+    values.update({k: LEGACY_AUTO_MARKERS[k] for k, v in values.items() if k in LEGACY_AUTO_MARKERS and v is None})
     if resolved.precision == "fp32":  # bf16-only switches change nothing in an fp32 run
         values.update(BF16_ONLY_HASHED_AS)
     payload = {k: v for k, v in values.items() if k not in LEGACY_VALUES or v != LEGACY_VALUES[k]}
@@ -902,6 +952,8 @@ FIELD_DEFAULTS: dict[str, Any] = {f.name: f.default for f in FIELDS}
 
 
 def _fmt(value: Any) -> str:
+    if value is None:
+        return "auto"
     if isinstance(value, bool):
         return "true" if value else "false"
     return str(value)

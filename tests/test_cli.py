@@ -159,7 +159,7 @@ def test_resume_refuses_config_changes(existing_run, extra, field, capsys, fake_
 
 
 def test_resume_accepts_auto_value_equal_to_stored(existing_run, capsys, fake_train):
-    assert run_main(["train", "--resume", str(existing_run.path), "--set", "skill_dim=0"], capsys)[0] == 0
+    assert run_main(["train", "--resume", str(existing_run.path), "--set", "skill_dim=auto"], capsys)[0] == 0
 
 
 def test_resume_of_a_non_run_folder_exits_2(tmp_path, capsys, fake_train):

@@ -22,11 +22,11 @@ DESIGN_FIELDS = {
     "eval_success_rule": (str, "early-stop"), "eval_pictures": (bool, False),
     "max_path_length": (int, 300), "trajectories_per_epoch": (int, 16),
     "grad_steps_per_epoch": (int, 150), "batch_size": (int, 1024), "buffer_size": (int, 3_000_000),
-    "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, 0), "skill_type": (str, "continuous"),
+    "min_buffer_size": (int, 10_000), "hidden_dim": (int, 1024), "hidden_layers": (int, 2), "skill_dim": (int, None), "skill_type": (str, "continuous"),
     "obs_type": (str, "state"), "frame_stack": (int, 3), "kitchen_control": (str, ""), "env_import": (str, ""),
-    "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, 0.0),
+    "lr_policy": (float, 1e-4), "lr_q": (float, 1e-4), "lr_alpha": (float, 1e-4), "lr_phi": (float, None),
     "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
-    "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, -1.0), "dual_lambda_init": (float, 0.0),
+    "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, None), "dual_lambda_init": (float, None),
     "dual_slack": (float, 1e-3), "repr_max_step": (int, 300), "repr_step_scale": (float, 1.0), "centring_weight": (float, 1.0),
     "gen_lr": (float, 3e-2), "gen_steps": (int, 100), "gen_init_std": (float, 0.3), "gen_std_min": (float, 0.1),
     "gen_std_max": (float, 0.5), "gen_grad_clip": (float, 3.0), "gen_value_samples": (int, 3),
@@ -45,7 +45,39 @@ def test_fields_match_the_design():
     cfg = TrainConfig()
     for name, (typ, default) in DESIGN_FIELDS.items():
         assert C.FIELD_TYPES[name] is typ, name
-        assert getattr(cfg, name) == default and type(getattr(cfg, name)) is typ, name
+        assert getattr(cfg, name) == default, name
+        assert default is None or type(getattr(cfg, name)) is typ, name
+    # "auto" is None, for exactly the fields whose design default is auto
+    assert {n for n, (_, default) in DESIGN_FIELDS.items() if default is None} == C.AUTO_FIELDS
+
+
+def test_auto_is_spelled_auto_and_old_numeric_markers_still_read():
+    assert C.parse_value("lr_phi", "auto") is None and C.parse_value("skill_dim", "AUTO") is None
+    with pytest.raises(ConfigError, match="must be a number"):
+        C.parse_value("gamma", "auto")  # a field without an auto value
+    # 0 is a value, not auto: off for the clip, refused for a learning rate
+    assert C.resolve(C.apply_overrides(C.make_config("cpu", "rsd"), ["grad_clip_norm=0"])).grad_clip_norm == 0.0
+    for item, message in (("lr_phi=0", "lr_phi must be > 0"), ("grad_clip_norm=-1", "grad_clip_norm must be >= 0"),
+                          ("skill_dim=0", "skill_dim must be > 0"), ("dual_lambda_init=0", "dual_lambda_init must be > 0")):
+        with pytest.raises(ConfigError, match=message):
+            C.validate(C.apply_overrides(C.make_config("cpu", "rsd"), [item]))
+    # A config stored when auto was written 0 / -1 reads as auto, with the hash it had then.
+    new = C.make_config("cpu", "metra", "antmaze-medium", seed=3)
+    old = C.to_dict(new) | {"skill_dim": 0, "lr_phi": 0.0, "grad_clip_norm": -1.0, "dual_lambda_init": 0.0}
+    back = C.from_dict(json.loads(json.dumps(old)))
+    assert back == new and all(getattr(back, n) is None for n in C.AUTO_FIELDS)
+    # The hashes the code computed when auto was written 0 / -1 (rsd.config.config_hash at that time):
+    written_then = {("cpu", "metra", "antmaze-medium"): "58f3be72b06cc8c06e4f29b24437095f6370433c573ec93ce1ef04b49e034b89",
+                    ("cpu", "rsd", "pointmaze-large"): "94c8dec0b9d8a5f3a5e9befc62a045f47ea2d801f6bde2e7d8ef83a2d7d3ef01",
+                    ("authors", "lsd", "ant"): "da777f3e528c16215055ba930546fff7fdb43bc4b2555de19eac39f54c40d510"}
+    for (preset, method, env), digest in written_then.items():
+        cfg = C.make_config(preset, method, env, seed=3)
+        assert C.config_hash(cfg) == C.config_hash(C.resolve(cfg)) == digest
+    assert C.config_hash(back) == written_then[("cpu", "metra", "antmaze-medium")]
+    # None round-trips through JSON as null; a boolean is never read as a marker
+    assert C.from_dict(json.loads(json.dumps(C.to_dict(new)))) == new
+    with pytest.raises(ConfigError, match="lr_phi must be a number or None"):
+        C.from_dict(C.to_dict(new) | {"lr_phi": False})
 
 
 def test_every_field_has_a_doc():

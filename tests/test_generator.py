@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import io
 import json
 import math
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,7 +174,6 @@ def test_duplicate_generators_are_discarded(offset, accepted):
     # gen_steps 0: the "trained" generator is the reset one, mean tanh(0) = 0.
     gen = SkillGenerator(make_cfg(gen_steps=0), 2, seed=7, device="cpu")
     gen._population.remove(0)
-    del gen._generators[0]
     place_members(gen, [[offset * 0.6, offset * 0.8]])  # at distance `offset` from the origin
     log = run_epochs(gen, 7)
     (boundary,) = [info for _, _, info in log if info["stage_boundary"]]
@@ -455,7 +456,6 @@ def test_state_dict_round_trip_continues_identically(kl_mode):
     restored = SkillGenerator(cfg, 2, seed=999, device="cpu")
     restored.load_state_dict(torch.load(buffer, weights_only=True))
     json.dumps(state["population"])
-    json.dumps(state["generators"])
     json.dumps(state["rng"])
 
     a = run_epochs(original, 25, start=20)  # through boundaries 21 and 33 (with a pop at 33)
@@ -465,6 +465,44 @@ def test_state_dict_round_trip_continues_identically(kl_mode):
         assert np.array_equal(skills_a, skills_b)
         assert infos_equal(info_a, info_b)
     assert any(info["popped"] == 1.0 for _, _, info in a)
+
+
+def test_a_version_1_state_continues_as_the_code_that_wrote_it():
+    """tests/data/skill_generator_v1.pt: the state of test_state_dict_round_trip_continues_identically's generator
+    at epoch 20, written by the version-1 code (which kept each member's pre-tanh mean beside the population),
+    with the skills and infos that code drew over the next 25 epochs (two boundaries, a pop)."""
+    saved = torch.load(Path(__file__).parent / "data" / "skill_generator_v1.pt", weights_only=True)
+    assert saved["state"]["version"] == 1 and saved["state"]["population"]["version"] == 1
+    assert saved["info_keys"] == list(INFO_KEYS)
+    gen = SkillGenerator(make_cfg(gen_steps=10, kl_mode="authors", population_size=3), 2, seed=999, device="cpu")
+    gen.load_state_dict(saved["state"])
+    means = {g["id"]: g["mu"] for g in saved["state"]["generators"]}
+    assert [m[1].tolist() for m in gen.population_members()] == [means[i] for i in gen._population.ids()]
+    log = run_epochs(gen, 25, start=20)
+    assert np.array_equal(np.stack([s for _, s, _ in log]), saved["skills"].numpy())
+    infos = torch.tensor([[info[k] for k in INFO_KEYS] for _, _, info in log], dtype=torch.float64)
+    assert torch.equal(infos.nan_to_num(-7.0), saved["infos"].nan_to_num(-7.0))
+    # Written again, it is a version-2 state: the population holds the pre-tanh means, nothing beside it.
+    state = gen.state_dict()
+    assert state["version"] == 2 and "generators" not in state
+    assert state["population"]["generator_means"] == [m[1].tolist() for m in gen.population_members()]
+
+
+def test_a_version_1_state_whose_two_copies_disagree_is_refused():
+    saved = torch.load(Path(__file__).parent / "data" / "skill_generator_v1.pt", weights_only=True)
+    gen = SkillGenerator(make_cfg(gen_steps=10, kl_mode="authors", population_size=3), 2, seed=999, device="cpu")
+    bad = copy.deepcopy(saved["state"])
+    bad["generators"][0]["sigma"][0] += 0.5
+    with pytest.raises(ValueError, match="sigma differs"):
+        gen.load_state_dict(bad)
+    bad = copy.deepcopy(saved["state"])
+    bad["generators"].pop()
+    with pytest.raises(ValueError, match="ids do not match"):
+        gen.load_state_dict(bad)
+    bad = copy.deepcopy(saved["state"])
+    bad["version"] = 3
+    with pytest.raises(ValueError, match="v1–v2"):
+        gen.load_state_dict(bad)
 
 
 def test_load_state_dict_refuses_mismatches():

@@ -14,7 +14,7 @@ from rsd.sac import SAC
 
 @pytest.mark.parametrize("method,expected", [("rsd", 3.0), ("metra", 0.0), ("lsd", 0.0), ("diayn", 0.0), ("dads", 0.0)])
 def test_auto_grad_clip(method, expected):
-    assert resolve(make_config("cpu", method, "pointmaze-large", grad_clip_norm=-1.0)).grad_clip_norm == expected
+    assert resolve(make_config("cpu", method, "pointmaze-large", grad_clip_norm=None)).grad_clip_norm == expected
     assert resolve(make_config("cpu", method, "pointmaze-large", grad_clip_norm=5.0)).grad_clip_norm == 5.0
 
 
@@ -44,10 +44,10 @@ def test_methods_read_the_resolved_values():
 def test_an_unresolved_config_is_refused():
     from types import SimpleNamespace
 
-    raw = SimpleNamespace(**(DEFAULTS | {"grad_clip_norm": -1.0}))
-    with pytest.raises(ValueError, match="grad_clip_norm is still 'auto'"):
+    raw = SimpleNamespace(**(DEFAULTS | {"grad_clip_norm": None, "lr_phi": 1e-3}))
+    with pytest.raises(ValueError, match="grad_clip_norm is still auto"):
         make_method("metra", raw, OBS_DIM, ACTION_DIM, SKILL_DIM, "cpu")
-    with pytest.raises(ValueError, match="grad_clip_norm is still 'auto'"):
+    with pytest.raises(ValueError, match="grad_clip_norm is still auto"):
         SAC(raw, OBS_DIM, SKILL_DIM, ACTION_DIM, "cpu")
     assert resolved(SimpleNamespace(grad_clip_norm=0.0), "grad_clip_norm") == 0.0
 

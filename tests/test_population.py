@@ -335,13 +335,13 @@ def populated() -> Population:
 def test_to_dict_from_dict_round_trip_through_json() -> None:
     pop = populated()
     d = pop.to_dict()
-    assert d["format"] == "rsd.Population" and d["version"] == 1
+    assert d["format"] == "rsd.Population" and d["version"] == 2
     text = json.dumps(d)
     back = Population.from_dict(json.loads(text))
     for attr in ("dim", "max_size", "dedup_threshold", "min_weight_factor", "next_id"):
         assert getattr(back, attr) == getattr(pop, attr)
     assert back.ids().tolist() == [0, 2, 3]
-    for f in ("means", "stds", "weights"):
+    for f in ("means", "stds", "generator_means", "weights"):
         np.testing.assert_array_equal(getattr(back, f)(), getattr(pop, f)())
     z = np.random.default_rng(0).uniform(-1, 1, (50, 2))
     np.testing.assert_array_equal(back.log_prob(z), pop.log_prob(z))
@@ -349,6 +349,33 @@ def test_to_dict_from_dict_round_trip_through_json() -> None:
     # Every value is a plain Python type.
     assert all(type(x) is float for row in d["means"] for x in row)
     assert all(type(x) is int for x in d["ids"])
+
+
+def test_each_member_keeps_its_generator_mean() -> None:
+    pop = Population(2, 4)
+    assert pop.add([0.0, 0.0], [0.3, 0.3], generator_mean=[0.001, -0.002]) == 0
+    assert pop.add([0.5, 0.1], [0.2, 0.3], generator_mean=np.arctanh([0.5, 0.1])) == 1
+    assert pop.add([-0.4, 0.7], [0.1, 0.3]) == 2  # without one: its component mean
+    assert pop.add([0.0, 0.01], [0.3, 0.3], generator_mean=[5.0, 5.0]) is None  # a near duplicate
+    np.testing.assert_array_equal(pop.generator_means(), [[0.001, -0.002], np.arctanh([0.5, 0.1]), [-0.4, 0.7]])
+    pop.remove_lowest([1.0, -1.0, 0.0])
+    np.testing.assert_array_equal(pop.generator_means(), [[0.001, -0.002], [-0.4, 0.7]])
+    back = Population.from_dict(json.loads(json.dumps(pop.to_dict())))
+    np.testing.assert_array_equal(back.generator_means(), pop.generator_means())
+    with pytest.raises(ValueError, match="generator_mean"):
+        pop.add([0.9, 0.9], [0.1, 0.1], generator_mean=[1.0])
+    with pytest.raises(ValueError, match="generator_mean"):
+        pop.add([0.9, 0.9], [0.1, 0.1], generator_mean=[1.0, float("nan")])
+    assert len(pop) == 2
+
+
+def test_a_version_1_snapshot_reads_with_the_component_means_as_generator_means() -> None:
+    d = populated().to_dict()
+    del d["generator_means"]
+    d["version"] = 1
+    back = Population.from_dict(d)
+    np.testing.assert_array_equal(back.generator_means(), back.means())
+    assert back.to_dict()["version"] == 2
 
 
 def test_empty_population_round_trips_and_keeps_its_id_counter() -> None:
@@ -384,7 +411,12 @@ def corrupt(change: dict[str, object] | None = None, drop: str | None = None) ->
         (corrupt(drop="means"), "missing key 'means'"),
         (corrupt(drop="next_id"), "missing key 'next_id'"),
         (corrupt(drop="format"), "missing key 'format'"),
-        (corrupt({"version": 2}), "version"),
+        (corrupt({"version": 3}), "version"),
+        (corrupt({"version": 0}), "version"),
+        (corrupt({"version": 1}), "generator_means: not part of a version-1 snapshot"),
+        (corrupt(drop="generator_means"), "missing key 'generator_means'"),
+        (corrupt({"generator_means": [[0.0, 0.0]]}), "generator_means: expected 3 rows"),
+        (corrupt({"generator_means": [[0.0, float("inf")], [0.1, 0.1], [0.2, 0.2]]}), "generator_means"),
         (corrupt({"version": "1"}), "version"),
         (corrupt({"format": "rsd.SeenBuffer"}), "format"),
         (corrupt({"extra": 1}), "unknown key 'extra'"),

@@ -247,7 +247,7 @@ def resume_config(args: argparse.Namespace) -> TrainConfig:
         if key in config_mod.RESUME_MUTABLE_FIELDS:
             changes[key] = value
             continue
-        # Compare resolved values, so that e.g. --set skill_dim=0 (auto) matches a stored 2.
+        # Compare resolved values, so that e.g. --set skill_dim=auto matches a stored 2.
         proposed = getattr(config_mod.resolve(dataclasses.replace(stored, **{key: value})), key)
         if proposed != getattr(stored, key):
             raise _resume_refusal(how, key, getattr(stored, key))

@@ -45,6 +45,7 @@ from torch import Tensor
 
 from rsd._core import Population, SeenBuffer
 from rsd.config import CONFIDENCE_MODES, EXPLORE_TYPES, KL_MODES, STAGE_RULES  # noqa: F401 (the generator's switches)
+from rsd.config import section as config_section
 from rsd.dists import (
     HALF_LOG_2PI,
     normal_log_prob,
@@ -62,7 +63,10 @@ ENTROPY_SEED = 0
 _SEED_BOUND = 2**63
 
 STATE_FORMAT = "rsd.SkillGenerator"
-STATE_VERSION = 1
+STATE_VERSION = 2
+#: Version 1 kept each member's pre-tanh mean beside the population ("generators"); version 2 leaves it to the
+#: population (its snapshot's ``generator_means``). Both read.
+OLDEST_STATE_VERSION = 1
 
 INFO_KEYS = (
     "stage_boundary",
@@ -154,41 +158,32 @@ def confidence_terms(log_q_points: Tensor, chunks: int, mode: str) -> Tensor:
 # ----------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class GeneratorSettings:
-    """The validated subset of the training config the generator reads (names as in TrainConfig)."""
 
-    batch: int  # trajectories_per_epoch (B): skills per epoch, generator samples per step, chunks
-    gen_lr: float
-    gen_steps: int
-    gen_init_std: float
-    gen_std_min: float
-    gen_std_max: float
-    gen_grad_clip: float  # 0 disables clipping
-    gen_kl_weight: float
-    gen_conf_weight: float
-    population_size: int
-    stage_repeat: int
-    dedup_threshold: float
-    min_weight_factor: float
-    kl_mode: str
-    confidence_mode: str
-    stage_rule: str
-    fixed_stage_epochs: int
-    explore_type: str
-    explore_uniform_fraction: float
-    gen_regret_weight: float
-
-    @classmethod
-    def from_cfg(cls, cfg: Any) -> GeneratorSettings:
-        """The generator's fields of ``cfg``, which rsd.config.validate has checked (the one place ranges live)."""
-        names = [f.name for f in dataclasses.fields(cls) if f.name != "batch"]
-        return cls(batch=int(cfg.trajectories_per_epoch), **{name: getattr(cfg, name) for name in names})
+def generator_settings(cfg: Any) -> Any:
+    """The generator's view of the training config: its ``generator`` group (each field declared once, in
+    rsd.config.TrainConfig, and validated by rsd.config.validate) and ``batch`` = trajectories_per_epoch (B: skills
+    per epoch, generator samples per step, chunks)."""
+    return config_section(cfg, "generator", batch=int(cfg.trajectories_per_epoch))
 
 
 # ----------------------------------------------------------------------------------------------
 # The generator
 # ----------------------------------------------------------------------------------------------
+
+
+def _with_generator_means(snapshot: dict[str, Any], generators: list[dict[str, Any]]) -> dict[str, Any]:
+    """A version-1 population snapshot, which the generator's v1 state paired with a list of each member's
+    (id, pre-tanh mean, std), as the version-2 snapshot that holds the pre-tanh means itself."""
+    if not isinstance(snapshot, dict) or snapshot.get("version") != 1:
+        raise ValueError("a v1 generator state holds a version-1 population snapshot")
+    by_id = {int(g["id"]): g for g in generators}
+    ids = [int(i) for i in snapshot["ids"]]
+    if sorted(by_id) != sorted(ids):
+        raise ValueError("state 'generators' ids do not match the population ids")
+    for i, std in zip(ids, snapshot["stds"], strict=True):  # v1 kept σ twice: they must agree
+        if [float(x) for x in by_id[i]["sigma"]] != [float(x) for x in std]:
+            raise ValueError(f"state 'generators': member {i}'s sigma differs from the population's std")
+    return {**snapshot, "version": 2, "generator_means": [[float(x) for x in by_id[i]["mu"]] for i in ids]}
 
 
 def _nan_info() -> dict[str, float]:
@@ -243,7 +238,7 @@ class SkillGenerator:
             raise ValueError(f"skill_dim must be an int >= 1, got {skill_dim!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-        self.settings = GeneratorSettings.from_cfg(cfg)
+        self.settings = generator_settings(cfg)
         self.skill_dim = int(skill_dim)
         self.device = torch.device(device)
         self._rng = np.random.default_rng(int(seed))
@@ -261,9 +256,9 @@ class SkillGenerator:
         self._optimizer = self._new_optimizer()
 
         s = self.settings
+        # Each member is the component Normal(tanh mu, sigma) of its TanhNormal(mu, sigma) generator; the
+        # population keeps mu with it (generator_means), so a member's add, removal and checkpoint are one step.
         self._population = Population(self.skill_dim, s.population_size, s.dedup_threshold, s.min_weight_factor)
-        # id -> (pre-tanh mean, std) of each member's own TanhNormal generator, used by the pop.
-        self._generators: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # σ of the initial ρ, computed on the CPU (the same float32 arithmetic as _sigma, without reading the
         # device back: construction needs no data from the training device).
         initial_rho = torch.full((self.skill_dim,), math.log(self.settings.gen_init_std), dtype=torch.float32)
@@ -308,11 +303,9 @@ class SkillGenerator:
 
     def population_members(self) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
         """``(id, pre-tanh mean, mean = tanh(pre-tanh mean), std)`` per member, in row order."""
-        means, stds = self._population.means(), self._population.stds()
-        return [
-            (int(i), self._generators[int(i)][0].copy(), means[row], stds[row])
-            for row, i in enumerate(self._population.ids())
-        ]
+        p = self._population
+        means, stds, mus = p.means(), p.stds(), p.generator_means()
+        return [(int(i), mus[row], means[row], stds[row]) for row, i in enumerate(p.ids())]
 
     def population_weights(self) -> np.ndarray:
         """The mixture weights the last skills were drawn with (aligned with population_members)."""
@@ -414,10 +407,7 @@ class SkillGenerator:
         """Insert TanhNormal(mu, sigma)'s component Normal(tanh mu, sigma); None if a duplicate."""
         mu = np.asarray(mu, dtype=np.float64)
         sigma = np.asarray(sigma, dtype=np.float64)
-        new_id = self._population.add(np.tanh(mu), sigma)
-        if new_id is not None:
-            self._generators[int(new_id)] = (mu.copy(), sigma.copy())
-        return new_id
+        return self._population.add(np.tanh(mu), sigma, generator_mean=mu)
 
     def _window_tensors(self) -> tuple[Tensor, Tensor]:
         means = torch.as_tensor(self._population.means(), dtype=torch.float32, device=self.device)
@@ -464,15 +454,17 @@ class SkillGenerator:
     def _pop_lowest_regret(self, regret: RegretFn) -> None:
         """Remove the member whose own TanhNormal generator has the lowest mean regret (B samples)."""
         scores = []
-        for member_id in self._population.ids():
-            mu, sigma = self._generators[int(member_id)]
+        for mu, sigma in self._member_generators():
             mu_t = torch.as_tensor(mu, dtype=torch.float32, device=self.device)
             sigma_t = torch.as_tensor(sigma, dtype=torch.float32, device=self.device)
             z = torch.tanh(mu_t + sigma_t * self._noise(self.settings.batch))
             r, _ = self._call_regret(regret, z)
             scores.append(float(r.mean()))
-        removed = self._population.remove_lowest(np.asarray(scores))
-        del self._generators[int(removed)]
+        self._population.remove_lowest(np.asarray(scores))
+
+    def _member_generators(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(pre-tanh mean, std) of each member's TanhNormal generator, in row order."""
+        return list(zip(self._population.generator_means(), self._population.stds(), strict=True))
 
     # ---- stage boundary -------------------------------------------------------------------
 
@@ -534,7 +526,7 @@ class SkillGenerator:
         self._member_regret, self._member_cells = {}, {}
         devices = [self.device] if self.device.type == "cuda" else []  # the value estimate draws on the device
         with torch.random.fork_rng(devices=devices), torch.no_grad():
-            for member_id, (mu, sigma) in self._generators.items():
+            for member_id, (mu, sigma) in zip(self._population.ids(), self._member_generators(), strict=True):
                 noise = torch.randn(self.settings.batch, self.skill_dim, generator=self._diag_torch)
                 mu_t = torch.as_tensor(mu, dtype=torch.float32)
                 sigma_t = torch.as_tensor(sigma, dtype=torch.float32)
@@ -548,8 +540,8 @@ class SkillGenerator:
         edge = 1.0 - 1e-6  # the clamp can put a skill exactly on the cube's face, where atanh is infinite
         u = np.arctanh(np.clip(np.asarray(skills, dtype=np.float64), -edge, edge))[:, None, :]
         ids = np.asarray(self._population.ids(), dtype=np.int64)
-        mus = np.stack([self._generators[int(i)][0] for i in ids])[None]
-        sigmas = np.stack([self._generators[int(i)][1] for i in ids])[None]
+        mus = self._population.generator_means()[None]
+        sigmas = self._population.stds()[None]
         log_density = (-0.5 * ((u - mus) / sigmas) ** 2 - np.log(sigmas)).sum(-1)
         weights = np.maximum(self._population.weights(), np.finfo(np.float64).tiny)
         return ids[np.argmax(log_density + np.log(weights)[None], axis=1)]
@@ -661,10 +653,6 @@ class SkillGenerator:
             "version": STATE_VERSION,
             "skill_dim": self.skill_dim,
             "population": self._population.to_dict(),
-            "generators": [
-                {"id": member_id, "mu": mu.tolist(), "sigma": sigma.tolist()}
-                for member_id, (mu, sigma) in self._generators.items()
-            ],
             "mu": self._mu.detach().cpu().clone(),
             "rho": self._rho.detach().cpu().clone(),
             "optimizer": optimizer_state,
@@ -690,26 +678,22 @@ class SkillGenerator:
             raise ValueError(f"bad SkillGenerator state: {err!r}") from err
 
     def _load_state(self, state: dict[str, Any]) -> None:
-        if state.get("format") != STATE_FORMAT or state.get("version") != STATE_VERSION:
+        version = state.get("version")
+        if state.get("format") != STATE_FORMAT or version not in range(OLDEST_STATE_VERSION, STATE_VERSION + 1):
             raise ValueError(
-                f"not a {STATE_FORMAT} v{STATE_VERSION} state (format={state.get('format')!r}, "
-                f"version={state.get('version')!r})"
+                f"not a {STATE_FORMAT} v{OLDEST_STATE_VERSION}–v{STATE_VERSION} state (format={state.get('format')!r}, "
+                f"version={version!r})"
             )
         d = self.skill_dim
         if state["skill_dim"] != d:
             raise ValueError(f"state skill_dim {state['skill_dim']} != {d}")
-        population = Population.from_dict(state["population"])
+        snapshot = state["population"] if version >= 2 else _with_generator_means(state["population"], state["generators"])
+        population = Population.from_dict(snapshot)
         s = self.settings
         expected = (d, s.population_size, s.dedup_threshold, s.min_weight_factor)
         found = (population.dim, population.max_size, population.dedup_threshold, population.min_weight_factor)
         if found != expected:
             raise ValueError(f"state population (dim, max_size, dedup, min_weight) {found} != config {expected}")
-        generators = {
-            int(g["id"]): (np.asarray(g["mu"], dtype=np.float64), np.asarray(g["sigma"], dtype=np.float64))
-            for g in state["generators"]
-        }
-        if sorted(generators) != sorted(int(i) for i in population.ids()):
-            raise ValueError("state 'generators' ids do not match the population ids")
         mu, rho = torch.as_tensor(state["mu"]), torch.as_tensor(state["rho"])
         if mu.shape != (d,) or rho.shape != (d,):
             raise ValueError(f"state 'mu'/'rho' must have shape ({d},)")
@@ -748,7 +732,6 @@ class SkillGenerator:
         # Everything validated: commit.
         self._mu, self._rho, self._optimizer = new_mu, new_rho, optimizer
         self._population = population
-        self._generators = generators
         self._new_trial = SeenBuffer(d)
         self._new_trial.extend(trials["new_trial"])
         self._last_trial = SeenBuffer(d)

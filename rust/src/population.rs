@@ -32,6 +32,10 @@ pub struct Population {
     means: Vec<f64>,
     /// Row-major `[K, dim]`, every entry finite and > 0.
     stds: Vec<f64>,
+    /// Row-major `[K, dim]`: the mean of the generator each member came from, before its squashing
+    /// (RSD's members come from TanhNormal generators, whose component mean is `tanh` of this). The
+    /// population owns it so that a member's add, removal and checkpoint keep both together.
+    generator_means: Vec<f64>,
     /// `[K]`, non-negative, summing to 1.
     weights: Vec<f64>,
     ids: Vec<u64>,
@@ -40,9 +44,12 @@ pub struct Population {
 
 /// The tag and version of a population snapshot (the checkpoint's `to_dict` form).
 pub const SNAPSHOT_FORMAT: &str = "rsd.Population";
-pub const SNAPSHOT_VERSION: i64 = 1;
+pub const SNAPSHOT_VERSION: i64 = 2;
+/// The oldest snapshot version this build reads: version 1 has no `generator_means` (see
+/// [`PopulationParts::generator_means`]).
+pub const OLDEST_SNAPSHOT_VERSION: i64 = 1;
 /// The keys of a snapshot: the tag, the version and one per field of [`PopulationParts`].
-pub const SNAPSHOT_KEYS: [&str; 11] = [
+pub const SNAPSHOT_KEYS: [&str; 12] = [
     "format",
     "version",
     "dim",
@@ -51,6 +58,7 @@ pub const SNAPSHOT_KEYS: [&str; 11] = [
     "min_weight_factor",
     "means",
     "stds",
+    "generator_means",
     "weights",
     "ids",
     "next_id",
@@ -61,8 +69,10 @@ pub fn check_snapshot_header(format: &str, version: i64) -> CoreResult<()> {
     if format != SNAPSHOT_FORMAT {
         return format_err!("format: expected '{SNAPSHOT_FORMAT}', got '{format}'");
     }
-    if version != SNAPSHOT_VERSION {
-        return format_err!("version: this build reads version {SNAPSHOT_VERSION}, got {version}");
+    if !(OLDEST_SNAPSHOT_VERSION..=SNAPSHOT_VERSION).contains(&version) {
+        return format_err!(
+            "version: this build reads versions {OLDEST_SNAPSHOT_VERSION} to {SNAPSHOT_VERSION}, got {version}"
+        );
     }
     Ok(())
 }
@@ -76,6 +86,9 @@ pub struct PopulationParts {
     pub min_weight_factor: f64,
     pub means: Vec<f64>,
     pub stds: Vec<f64>,
+    /// `None` (a version-1 snapshot, which did not hold them): each member's generator mean is its
+    /// component mean, as for a member added without one.
+    pub generator_means: Option<Vec<f64>>,
     pub weights: Vec<f64>,
     pub ids: Vec<u64>,
     pub next_id: u64,
@@ -213,6 +226,7 @@ impl Population {
             min_weight_factor,
             means: Vec::new(),
             stds: Vec::new(),
+            generator_means: Vec::new(),
             weights: Vec::new(),
             ids: Vec::new(),
             next_id: 0,
@@ -229,6 +243,7 @@ impl Population {
             min_weight_factor,
             means,
             stds,
+            generator_means,
             weights,
             ids,
             next_id,
@@ -260,6 +275,15 @@ impl Population {
         }
         check_finite_slice(&means, "means")?;
         check_stds(&stds, "stds")?;
+        let generator_means = generator_means.unwrap_or_else(|| means.clone());
+        if generator_means.len() != k * dim {
+            return core_err!(
+                "generator_means: expected {k} x {dim} = {} values (one row per id), got {}",
+                k * dim,
+                generator_means.len()
+            );
+        }
+        check_finite_slice(&generator_means, "generator_means")?;
         if k > 0 {
             Self::check_weights(&weights, k, "weights")?;
             let total: f64 = weights.iter().sum();
@@ -281,6 +305,7 @@ impl Population {
         }
         pop.means = means;
         pop.stds = stds;
+        pop.generator_means = generator_means;
         pop.weights = weights;
         pop.ids = ids;
         pop.next_id = next_id;
@@ -296,6 +321,7 @@ impl Population {
             min_weight_factor: self.min_weight_factor,
             means: self.means.clone(),
             stds: self.stds.clone(),
+            generator_means: Some(self.generator_means.clone()),
             weights: self.weights.clone(),
             ids: self.ids.clone(),
             next_id: self.next_id,
@@ -345,6 +371,11 @@ impl Population {
         &self.stds
     }
 
+    /// Row-major `[K, dim]` means of the generators the members came from (see [`Population::add`]).
+    pub fn generator_means(&self) -> &[f64] {
+        &self.generator_means
+    }
+
     /// `[K]` mixture weights, summing to 1.
     pub fn weights(&self) -> &[f64] {
         &self.weights
@@ -387,12 +418,26 @@ impl Population {
     }
 
     /// Insert a component unless its mean is within `dedup_threshold` of a member's (then `Ok(None)`).
-    /// Weights become uniform. Errors when the population is full or the input is malformed.
+    /// Weights become uniform. Errors when the population is full or the input is malformed. The
+    /// member's generator mean is its component mean (see [`Population::add_from_generator`]).
     pub fn add(&mut self, mean: &[f64], std: &[f64]) -> CoreResult<Option<u64>> {
+        self.add_from_generator(mean, std, mean)
+    }
+
+    /// [`Population::add`] of a component that a generator with mean `generator_mean` (before its
+    /// squashing) proposed; the population keeps that mean with the member.
+    pub fn add_from_generator(
+        &mut self,
+        mean: &[f64],
+        std: &[f64],
+        generator_mean: &[f64],
+    ) -> CoreResult<Option<u64>> {
         self.check_vector_len(mean, "mean")?;
         self.check_vector_len(std, "std")?;
+        self.check_vector_len(generator_mean, "generator_mean")?;
         check_finite_slice(mean, "mean")?;
         check_stds(std, "std")?;
+        check_finite_slice(generator_mean, "generator_mean")?;
         if self.is_full() {
             return core_err!(
                 "population is full (max_size={}); remove a member first",
@@ -406,6 +451,7 @@ impl Population {
         self.next_id += 1;
         self.means.extend_from_slice(mean);
         self.stds.extend_from_slice(std);
+        self.generator_means.extend_from_slice(generator_mean);
         self.ids.push(id);
         self.reset_uniform_weights();
         Ok(Some(id))
@@ -424,6 +470,7 @@ impl Population {
         let d = self.dim;
         self.means.drain(idx * d..(idx + 1) * d);
         self.stds.drain(idx * d..(idx + 1) * d);
+        self.generator_means.drain(idx * d..(idx + 1) * d);
         self.ids.remove(idx);
         self.reset_uniform_weights();
     }
@@ -660,8 +707,10 @@ mod tests {
         assert!(wrong_tag
             .to_string()
             .contains("format: expected 'rsd.Population'"));
-        let newer = super::check_snapshot_header(super::SNAPSHOT_FORMAT, 2).unwrap_err();
-        assert!(newer.to_string().contains("reads version 1, got 2"));
+        assert!(super::check_snapshot_header(super::SNAPSHOT_FORMAT, 1).is_ok());
+        let newer = super::check_snapshot_header(super::SNAPSHOT_FORMAT, 3).unwrap_err();
+        assert!(newer.to_string().contains("reads versions 1 to 2, got 3"));
+        assert!(super::check_snapshot_header(super::SNAPSHOT_FORMAT, 0).is_err());
     }
 
     use super::*;
@@ -1059,11 +1108,57 @@ mod tests {
         bad(&|b| b.max_size = 1, "max_size");
         bad(&|b| b.dim = 0, "dim");
         bad(&|b| b.means[1] = f64::NAN, "means");
+        bad(
+            &|b| b.generator_means = Some(vec![0.0; 3]),
+            "generator_means",
+        );
+        bad(
+            &|b| b.generator_means.as_mut().unwrap()[0] = f64::INFINITY,
+            "generator_means",
+        );
+        // A version-1 snapshot holds no generator means: each member's is its component mean.
+        let old = Population::from_parts(PopulationParts {
+            generator_means: None,
+            ..parts.clone()
+        })
+        .unwrap();
+        assert_eq!(old.generator_means(), old.means());
         // An empty population keeps its id counter.
         let mut e = pop2();
         e.add(&[0.0, 0.0], &[0.3, 0.3]).unwrap();
         e.remove(0).unwrap();
         let e2 = Population::from_parts(e.to_parts()).unwrap();
         assert_eq!(e2.next_id(), 1);
+    }
+
+    #[test]
+    fn generator_means_travel_with_their_members() {
+        let mut p = pop2();
+        p.add_from_generator(&[0.0, 0.0], &[0.3, 0.3], &[0.01, 0.02])
+            .unwrap();
+        p.add_from_generator(&[0.5, 0.0], &[0.2, 0.3], &[0.55, 0.03])
+            .unwrap();
+        p.add(&[0.0, 0.5], &[0.2, 0.3]).unwrap();
+        assert_eq!(p.generator_means(), &[0.01, 0.02, 0.55, 0.03, 0.0, 0.5]);
+        // A near duplicate is not added, and its generator mean is not kept either.
+        assert_eq!(
+            p.add_from_generator(&[0.0, 0.01], &[0.3, 0.3], &[9.0, 9.0])
+                .unwrap(),
+            None
+        );
+        p.remove(0).unwrap();
+        assert_eq!(p.generator_means(), &[0.55, 0.03, 0.0, 0.5]);
+        p.remove_lowest(&[0.0, 1.0]).unwrap();
+        assert_eq!(p.generator_means(), &[0.0, 0.5]);
+        let q = Population::from_parts(p.to_parts()).unwrap();
+        assert_eq!(q.generator_means(), p.generator_means());
+        let e = p
+            .add_from_generator(&[0.9, 0.9], &[0.3, 0.3], &[1.0])
+            .unwrap_err();
+        assert!(e.message().contains("generator_mean"), "{e}");
+        let e = p
+            .add_from_generator(&[0.9, 0.9], &[0.3, 0.3], &[1.0, f64::NAN])
+            .unwrap_err();
+        assert!(e.message().contains("generator_mean"), "{e}");
     }
 }

@@ -1,7 +1,8 @@
 //! `rsd._core.Population`: the PyO3 face of [`crate::population::Population`].
 //!
 //! Checkpoints go through `to_dict` / `from_dict`: a plain, JSON-serialisable dict tagged with
-//! `"format": "rsd.Population"` and `"version": 1`, validated key by key on the way back in.
+//! `"format": "rsd.Population"` and `"version": 2`, validated key by key on the way back in (a
+//! version-1 snapshot, which has no `generator_means`, still reads).
 
 use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -170,18 +171,26 @@ impl Population {
 
     /// Add a component with mean `mean` and std `std` (length `dim` each). Returns its new id, or
     /// `None` when a member's mean lies closer than `dedup_threshold` (the candidate is discarded).
-    /// Raises `ValueError` when the population is full. Weights become uniform.
+    /// `generator_mean`: the mean, before its squashing, of the generator that proposed the member
+    /// (default: `mean`), kept with it (`generator_means()`). Raises `ValueError` when the population
+    /// is full. Weights become uniform.
+    #[pyo3(signature = (mean, std, generator_mean = None))]
     fn add(
         &self,
         py: Python<'_>,
         mean: &Bound<'_, PyAny>,
         std: &Bound<'_, PyAny>,
+        generator_mean: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Option<u64>> {
         let mut inner = self.inner.write(py);
         let dim = inner.dim();
         let mean = float_vector(mean, "mean", Some(dim))?;
         let std = float_vector(std, "std", Some(dim))?;
-        Ok(inner.add(&mean, &std)?)
+        let generator_mean = match generator_mean {
+            Some(g) => float_vector(g, "generator_mean", Some(dim))?,
+            None => mean.clone(),
+        };
+        Ok(inner.add_from_generator(&mean, &std, &generator_mean)?)
     }
 
     /// Remove the member with this id. Weights become uniform.
@@ -223,6 +232,17 @@ impl Population {
     fn stds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let inner = self.inner.read(py);
         to_numpy_2d(py, inner.stds().to_vec(), inner.len(), inner.dim())
+    }
+
+    /// The members' generator means (see `add`), float64 `[K, dim]`.
+    fn generator_means<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let inner = self.inner.read(py);
+        to_numpy_2d(
+            py,
+            inner.generator_means().to_vec(),
+            inner.len(),
+            inner.dim(),
+        )
     }
 
     /// Mixture weights, float64 `[K]`, summing to 1.
@@ -356,6 +376,10 @@ impl Population {
         d.set_item("min_weight_factor", p.min_weight_factor())?;
         d.set_item("means", rows_to_lists(p.means(), p.dim()))?;
         d.set_item("stds", rows_to_lists(p.stds(), p.dim()))?;
+        d.set_item(
+            "generator_means",
+            rows_to_lists(p.generator_means(), p.dim()),
+        )?;
         d.set_item("weights", p.weights().to_vec())?;
         d.set_item("ids", p.ids().to_vec())?;
         d.set_item("next_id", p.next_id())?;
@@ -391,6 +415,16 @@ impl Population {
         let dim: usize = dict_value(d, "dim", "a positive int")?;
         let ids: Vec<u64> = dict_value(d, "ids", "a list of non-negative ints")?;
         let k = ids.len();
+        // Version 1 had no generator means; from version 2 on they are part of every snapshot.
+        let generator_means = match (version, d.contains("generator_means")?) {
+            (1, false) => None,
+            (1, true) => {
+                return Err(PyValueError::new_err(
+                    "generator_means: not part of a version-1 snapshot (give \"version\": 2)",
+                ))
+            }
+            _ => Some(dict_rows(d, "generator_means", k, dim)?),
+        };
         let parts = PopulationParts {
             dim,
             max_size: dict_value(d, "max_size", "a positive int")?,
@@ -398,6 +432,7 @@ impl Population {
             min_weight_factor: dict_value(d, "min_weight_factor", "a float")?,
             means: dict_rows(d, "means", k, dim)?,
             stds: dict_rows(d, "stds", k, dim)?,
+            generator_means,
             weights: dict_value(d, "weights", "a list of floats")?,
             ids,
             next_id: dict_value(d, "next_id", "a non-negative int")?,
