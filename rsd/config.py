@@ -43,6 +43,8 @@ SUCCESS_RULES: tuple[str, ...] = ("early-stop", "final-distance")
 #: The regret-aware generator's switches (docs/config.md, "generator").
 KL_MODES: tuple[str, ...] = ("authors", "mc")
 CONFIDENCE_MODES: tuple[str, ...] = ("chunked", "global")
+#: ``repr_direction``: the unit vector RSD's φ objective rewards a step of ψ along (rsd.methods.rsd.rsd_phi_terms).
+REPR_DIRECTIONS: tuple[str, ...] = ("goal", "skill")
 STAGE_RULES: tuple[str, ...] = ("authors", "fixed")
 EXPLORE_TYPES: tuple[str, ...] = ("generator", "uniform")
 BASELINE_SETTINGS: tuple[str, ...] = ("shared", "own")
@@ -205,6 +207,11 @@ class TrainConfig:
         "§6.1: c = 1)", "rsd"
     )
     centring_weight: float = _f(1.0, "weight of the start-state centring term −‖ψ(s₀)‖ (docs/reference.md §5, §15.14)", "rsd")
+    repr_direction: str = _f(
+        "goal", "the direction φ's objective rewards ψ's step along: goal = toward the skill from ψ(s), (z − ψ(s))/‖·‖ "
+        "(the paper's and the authors') | skill = the skill's own direction z/‖z‖, METRA's, wherever ψ(s) is (a "
+        "diagnostic of ψ's early narrowing; the reward stays RSD's; docs/results.md)", "rsd"
+    )
 
     # --- rsd skill generator ---
     gen_lr: float = _f(3e-2, "Adam lr of the skill generator, re-created every stage (docs/reference.md §7.1, §7.3)", "generator")
@@ -287,6 +294,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "precision": PRECISIONS,
     "kl_mode": KL_MODES,
     "confidence_mode": CONFIDENCE_MODES,
+    "repr_direction": REPR_DIRECTIONS,
     "stage_rule": STAGE_RULES,
     "explore_type": EXPLORE_TYPES,
     "eval_success_rule": SUCCESS_RULES,
@@ -894,7 +902,7 @@ LEGACY_VALUES: dict[str, Any] = {
     "bf16_paired_phi": False, "repr_step_scale": 1.0, "baseline_settings": "shared", "skill_type": "continuous",
     "obs_type": "state", "frame_stack": 3, "explore_uniform_fraction": 0.0, "gen_regret_weight": 1.0,
     "kitchen_control": "",  # (a kitchen folder reads LEGACY_KITCHEN_CONTROL instead: from_dict)
-    "env_import": "", "compile_mode": "",
+    "env_import": "", "compile_mode": "", "repr_direction": "goal",
 }
 
 

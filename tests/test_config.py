@@ -28,6 +28,7 @@ DESIGN_FIELDS = {
     "lr_dual": (float, 1e-4), "gamma": (float, 0.99), "tau": (float, 0.005), "alpha_init": (float, 0.01),
     "target_entropy_coef": (float, 1.0), "grad_clip_norm": (float, None), "dual_lambda_init": (float, None),
     "dual_slack": (float, 1e-3), "repr_max_step": (int, 300), "repr_step_scale": (float, 1.0), "centring_weight": (float, 1.0),
+    "repr_direction": (str, "goal"),
     "gen_lr": (float, 3e-2), "gen_steps": (int, 100), "gen_init_std": (float, 0.3), "gen_std_min": (float, 0.1),
     "gen_std_max": (float, 0.5), "gen_grad_clip": (float, 3.0), "gen_value_samples": (int, 3),
     "gen_kl_weight": (float, 10.0), "gen_conf_weight": (float, 3.0), "population_size": (int, 20),

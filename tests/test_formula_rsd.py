@@ -60,6 +60,16 @@ def test_direction_term_value():
     assert math.isclose(terms["direction"].item(), 0.22, rel_tol=1e-5)
 
 
+def test_direction_toward_the_skill_ignores_where_psi_is():
+    # repr_direction=skill: u = z/‖z‖ = (0.6, 0.8) wherever ψ_s is; step (0.1, 0.2) → 0.22 from ψ_s = (2, −1) too
+    for psi_s in ([[0.0, 0.0]], [[2.0, -1.0]]):
+        start = t(psi_s)
+        terms = rsd_phi_terms(start, start + t([[0.1, 0.2]]), t([[0.0, 0.0]]), t([[3.0, 4.0]]), T, 1e-3, 1.0, "skill")
+        assert math.isclose(terms["direction"].item(), 0.22, rel_tol=1e-5)
+    goal = rsd_phi_terms(t([[2.0, -1.0]]), t([[2.1, -0.8]]), t([[0.0, 0.0]]), t([[3.0, 4.0]]), T, 1e-3, 1.0, "goal")
+    assert not math.isclose(goal["direction"].item(), 0.22, rel_tol=1e-3)  # (1, 5)/√26 · (0.1, 0.2) = 0.216
+
+
 def test_direction_gradient_does_not_flow_through_u():
     rng = np.random.default_rng(0)
     psi_s_np = rng.uniform(-0.5, 0.5, (6, 3))

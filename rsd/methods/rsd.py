@@ -25,15 +25,17 @@ def psi(phi: Tensor, max_path_length: int) -> Tensor:
 
 def rsd_phi_terms(
     psi_s: Tensor, psi_next: Tensor, psi_0: Tensor, skills: Tensor, max_path_length: int, dual_slack: float,
-    step_scale: float = 1.0,
+    step_scale: float = 1.0, toward: str = "goal",
 ) -> dict[str, Tensor]:
     """Per-transition terms of the φ objective (docs/reference.md §5), each [B].
 
-    ``direction``: (ψ_s′ − ψ_s)·u with u = (z − ψ_s)/(‖z − ψ_s‖ + 1e-8) computed from a *detached* ψ_s;
+    ``direction``: (ψ_s′ − ψ_s)·u with u = (z − ψ_s)/(‖z − ψ_s‖ + 1e-8) computed from a *detached* ψ_s (``toward``
+    = goal, the paper's and the authors'), or u = z/(‖z‖ + 1e-8) (``toward`` = skill: METRA's direction, which
+    does not depend on where ψ_s is; a diagnostic switch, docs/results.md);
     ``constraint``: min(c/T − ‖ψ_s − ψ_s′‖, ε/T) with c = ``step_scale`` (1 in the paper and the authors'
     code); ``centring``: −‖ψ_0‖.
     """
-    to_goal = skills - psi_s.detach()
+    to_goal = skills - psi_s.detach() if toward == "goal" else skills
     u = to_goal / (torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True) + DIRECTION_EPS)
     step = psi_next - psi_s
     direction = (step * u).sum(dim=-1)
@@ -101,7 +103,8 @@ class RSD(Method):
             phi_s, phi_next, phi_0 = self.encoder.mean_pair(batch.obs, batch.next_obs, batch.s0, self.paired())
         psi_s, psi_next, psi_0 = (psi(p, cfg.max_path_length) for p in (phi_s, phi_next, phi_0))
         terms = rsd_phi_terms(
-            psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack, cfg.repr_step_scale
+            psi_s, psi_next, psi_0, batch.skills, cfg.max_path_length, cfg.dual_slack, cfg.repr_step_scale,
+            cfg.repr_direction,
         )
         lam = self.dual.value()
         loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)

@@ -5,7 +5,8 @@
       paths   <- B envs in lockstep, one fixed skill per path, stochastic actions
       buffer  <- paths;  RSD: final-state ψ's -> generator
       if buffer ready: G times { batch <- buffer.sample; φ/λ step; rewards with updated φ; SAC step }
-      metrics row; checkpoint every `checkpoint_every` epochs; CoverCoords every `eval_every` epochs
+      epoch-end hooks (rsd.training.hooks): CoverCoords every `eval_every` epochs, the metrics row, a
+      checkpoint every `checkpoint_every` epochs; then the user's callbacks
 
 `train(cfg)` is what the CLI calls; sweeps can call it directly. Everything a resumed run needs is in
 the checkpoint (networks, optimisers, λ, α, the generator and its population, the previous-stage
@@ -30,9 +31,8 @@ from rsd.agent import build_agent
 from rsd.batch import Batch
 from rsd.config import TrainConfig, buffer_obs_dtype, resolve, validate
 from rsd.envs import cell_size, env_spec, make_env, user_spec
-from rsd.evaluation.run import EvalRequest, check_rows, drop_rows_after, evaluate_agent
+from rsd.evaluation.run import check_rows, drop_rows_after
 from rsd.evaluation.zeroshot import has_goals
-from rsd.evaluation.run import store as store_evaluation
 from rsd.optim import deferred_metrics, metrics_to_host
 from rsd.seeds import (
     BUFFER_STREAM,
@@ -62,6 +62,7 @@ from rsd.storage.runfiles import remove_stale_temporaries
 from rsd.storage.runlog import Progress, RunDir, RunDirError, TensorBoardLog, os_reason
 from rsd.envs.collect import Collector
 from rsd.training.callbacks import CallbackLike, EpochEnd, check_callbacks, epoch_end
+from rsd.training import hooks
 from rsd.training.diagnostics import representation_spread
 from rsd.training.skill_source import skill_source
 from rsd.training.timing import PartTimes
@@ -212,26 +213,6 @@ class Trainer:
                    buffer_size=len(self.buffer), train_cover_coords=self.train_coverage.count())
         return row
 
-    # ---------------------------------------------------------------- evaluation
-    def evaluate(self) -> dict[str, float]:
-        """The periodic evaluation (`rsd.evaluation.run.evaluate_agent`): its rows go to eval.parquet (and
-        population.parquet for RSD), its aggregates to this epoch's metrics row. It runs inside a forked torch
-        RNG on its own seeded envs, so evaluating (or not, or at another frequency) never changes training."""
-        cfg = self.cfg
-        request = EvalRequest(protocols=[p.strip() for p in cfg.eval_protocols.split(",")],
-                              zero_shot=cfg.eval_zero_shot, success_rule=cfg.eval_success_rule)
-        outcome = evaluate_agent(cfg, self.method, self.agent, request, epoch=self.epoch, env_steps=self.env_steps,
-                                 generator=self.generator)
-        store_evaluation(self.run_dir.path, cfg, outcome)
-        if cfg.eval_pictures:
-            from rsd.viz.pictures import draw_evaluation
-
-            draw_evaluation(self.run_dir.path, cfg, self.method, outcome)
-        if outcome.covers:  # the kitchen has none (its score is the tasks completed)
-            self.last_cover = outcome.covers[0].cover_coords
-        self.last_eval_summary = outcome.summary()
-        return {**outcome.metrics(), "time_eval": outcome.seconds}
-
     # ---------------------------------------------------------------- checkpoints
     def state(self) -> dict[str, Any]:
         return {
@@ -326,33 +307,14 @@ class Trainer:
 
     def end_epoch(self, row: dict[str, float], n_epochs: int, *, epoch_seconds: float, wall_seconds: float,
                   tensorboard: TensorBoardLog | None) -> bool:
-        """After an epoch's updates (their losses checked by ``metrics_to_host``): evaluate when due, log the row,
-        checkpoint when due (the return value says whether it did).
+        """After an epoch's updates (their losses checked by ``metrics_to_host``): the epoch-end hooks
+        (rsd.training.hooks: evaluate and draw when due, log the row, checkpoint when due); whether it checkpointed.
 
         ``wall_seconds`` is the time since this process started training (the run's earlier wall time is
-        added). The evaluation's time counts into the epoch's ``time_epoch``.
+        added). The hooks' time counts into the epoch's ``time_epoch``.
         """
-        cfg = self.cfg
-        t0 = time.perf_counter()
-        self.epoch += 1
-        self.evaluated_now = cfg.eval_every > 0 and (self.epoch % cfg.eval_every == 0 or self.epoch == n_epochs)
-        if self.evaluated_now:
-            row.update(self.evaluate())
-        spent = time.perf_counter() - t0
-        row["time_epoch"] = epoch_seconds + spent
-        row["wall_time"] = self.wall_time = self.wall_time_before + wall_seconds + spent
-        # Non-finite losses were caught where the epoch's metrics reached the host (rsd.optim.metrics_to_host).
-        self.metrics.append(row, write=False)
-        if tensorboard is not None:
-            tensorboard.log(row, self.env_steps)
-        if self.epoch % cfg.checkpoint_every == 0 or self.epoch == n_epochs:
-            # Metrics first: a checkpoint never points past the rows on disk.
-            self.metrics.write()
-            self.checkpoint()
-            return True
-        if self.evaluated_now:
-            self.metrics.write()  # so that `rsd analyze` sees a run in progress up to its last evaluation
-        return False
+        return hooks.end_epoch(self, row, n_epochs, epoch_seconds=epoch_seconds, wall_seconds=wall_seconds,
+                               tensorboard=tensorboard).checkpointed
 
 
 def native_cpu_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool | None:

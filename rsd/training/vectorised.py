@@ -357,7 +357,8 @@ class StackedPhi:
             phi = self.net(torch.cat([b.obs, b.next_obs, b.s0], dim=1))
             t = cfg.max_path_length
             psi_s, psi_next, psi_0 = (psi(p, t) for p in (phi[:, :n], phi[:, n:2 * n], phi[:, 2 * n:]))
-            terms = rsd_phi_terms(psi_s, psi_next, psi_0, b.skills, t, cfg.dual_slack, cfg.repr_step_scale)
+            terms = rsd_phi_terms(psi_s, psi_next, psi_0, b.skills, t, cfg.dual_slack, cfg.repr_step_scale,
+                                  cfg.repr_direction)
             loss_phi = -rsd_phi_objective(terms, lam[:, None], cfg.centring_weight)
             constraint = terms["constraint"]
         else:
