@@ -34,6 +34,9 @@ from typing import Any
 from rsd._gym_ids import BUILTIN_ENVS
 
 METHODS: tuple[str, ...] = ("rsd", "metra", "lsd", "diayn", "dads")
+#: The methods a user's module added with rsd.methods.register, name → class (the one table; kept here so that
+#: validation reads it without importing the methods).
+REGISTERED_METHODS: dict[str, Any] = {}
 PRESETS: tuple[str, ...] = ("authors", "paper", "cpu")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 #: CoverCoords protocols (docs/reference.md §8.1, §15.13) and zero-shot success rules (§15.10), as the evaluation
@@ -102,8 +105,9 @@ class TrainConfig:
     # --- run ---
     env: str = _f("pointmaze-large", "environment name (rsd.envs.ENV_NAMES; docs/reference.md §1, §12), a name "
                   "given to rsd.envs.register, or a module:callable spec (docs/envs.md)", "run")
-    env_import: str = _f("", "comma-separated modules imported before the env is looked up: the modules that "
-                         "register a user env (rsd train --import; docs/envs.md)", "run")
+    env_import: str = _f("", "comma-separated modules imported before the env and the method are looked up: the "
+                         "modules that register a user env or method (rsd train --import; docs/envs.md, "
+                         "docs/library.md)", "run")
     method: str = _f("rsd", "algorithm: rsd | metra | lsd | diayn | dads (docs/reference.md §3-§7, §9)", "run")
     preset: str = _f("cpu", "preset the other defaults came from: authors | paper | cpu (docs/reference.md §10, §14)", "run")
     seed: int = _f(0, "random seed for torch, numpy, the envs and the replay buffer", "run")
@@ -289,7 +293,6 @@ def section(cfg: Any, group: str, **extra: Any) -> Any:
     return kind(**{name: getattr(cfg, name) for name in names}, **extra)
 
 _CHOICES: dict[str, tuple[str, ...]] = {
-    "method": METHODS,
     "preset": PRESETS,
     "precision": PRECISIONS,
     "kl_mode": KL_MODES,
@@ -509,7 +512,7 @@ def validate(cfg: TrainConfig, *, device_must_exist: bool = True) -> None:
     """
     _validate_types(cfg)
     if cfg.method not in METHODS:
-        raise _unknown("method", cfg.method, METHODS)
+        _check_user_method(cfg)
     if cfg.env not in ENV_NAMES:
         _check_user_env(cfg)
     if cfg.preset not in PRESETS:
@@ -564,6 +567,23 @@ def _user_env(name: str, modules: str = "") -> Any:
                           "rsd.envs.register (after --import of the module that registers it), or a "
                           "module:callable spec")
     return spec
+
+
+def _check_user_method(cfg: TrainConfig) -> None:
+    """A method that is not built in must be registered (rsd.methods.register) by one of ``env_import``'s modules;
+    the zero-shot variants are defined for the built-in methods only."""
+    from rsd.envs.registry import EnvError, import_modules
+
+    try:
+        import_modules(cfg.env_import)
+    except EnvError as err:
+        raise ConfigError(str(err)) from None
+    if cfg.method not in REGISTERED_METHODS:
+        raise ConfigError(f"unknown method {cfg.method!r}; valid methods are: {', '.join(METHODS)}, or a name given "
+                          "to rsd.methods.register (after --import of the module that registers it)")
+    if cfg.eval_zero_shot:
+        raise ConfigError(f"eval_zero_shot: zero-shot goal reaching is defined for {', '.join(METHODS)}, not for "
+                          f"the registered method {cfg.method!r}; leave eval_zero_shot off")
 
 
 def _check_user_env(cfg: TrainConfig) -> None:

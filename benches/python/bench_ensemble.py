@@ -6,13 +6,16 @@
 The workload of one seed's gradient step, without the losses' own arithmetic: four MLPs of 2×256 (two
 critics on obs+skill+action, the policy on obs+skill, φ on obs), each forward + backward + Adam on a batch of
 256, pointmaze sizes (obs 4, action 2, skill 2). "separate" steps N such sets in a loop; "ensemble" steps one
-set of four EnsembleMLPs over [N, 256, ·]. Prints ms per seed per step (medians of interleaved rounds) and
-the ratio separate / ensemble (> 1: the ensemble is faster).
+set of four EnsembleMLPs over [N, 256, ·]; "vmap" keeps the single run's MLPs and maps their own forward over
+the seeds with torch.func (``stack_module_state`` + ``vmap(functional_call)``: the other way to write an update
+once and run it for N seeds), Adam over the stacked parameters. Prints ms per seed per step (medians of
+interleaved rounds) and the ratios separate / ensemble and separate / vmap (> 1: faster than separate).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import sys
 import time
@@ -56,6 +59,27 @@ def ensemble_step(n: int):
     return step
 
 
+def vmap_step(n: int):
+    from torch.func import functional_call, stack_module_state, vmap
+
+    members = [[MLP(i, o, HIDDEN, 2, torch.relu, nn.init.xavier_uniform_, None) for i, o in SHAPES] for _ in range(n)]
+    stacks = []
+    for k in range(len(SHAPES)):
+        params, buffers = stack_module_state([seed[k] for seed in members])
+        params = {name: p.detach().requires_grad_(True) for name, p in params.items()}
+        template = copy.deepcopy(members[0][k]).to("meta")
+        forward = vmap(lambda p, b, x, template=template: functional_call(template, (p, b), (x,)))
+        stacks.append((params, buffers, forward, adam(list(params.values()), 1e-4)))
+    xs = [torch.randn(n, BATCH, i) for i, _ in SHAPES]
+
+    def step() -> None:
+        for (params, buffers, forward, o), x in zip(stacks, xs):
+            o.zero_grad(set_to_none=True)
+            forward(params, buffers, x).square().mean(dim=(1, 2)).sum().backward()
+            o.step()
+    return step
+
+
 def time_ms(step, steps: int) -> float:
     step()
     t = time.perf_counter()
@@ -74,16 +98,18 @@ def main(argv: list[str]) -> int:
     sizes, steps, rounds = ((1, 2), 3, 2) if args.quick else ((1, 2, 4, 8, 16), 10, args.rounds)
     print(f"torch {torch.__version__}, 1 thread, 4 MLPs of 2×{HIDDEN}, batch {BATCH}, {rounds} rounds of {steps} steps")
     print()
-    print("| N | separate ms / seed / step | ensemble ms / seed / step | separate / ensemble |")
-    print("|---|---|---|---|")
+    print("| N | separate ms / seed / step | ensemble ms / seed / step | separate / ensemble | vmap ms / seed / step "
+          "| separate / vmap |")
+    print("|---|---|---|---|---|---|")
     for n in sizes:
-        sep, ens = separate_step(n), ensemble_step(n)
-        a, b = [], []
+        sep, ens, vm = separate_step(n), ensemble_step(n), vmap_step(n)
+        a, b, c = [], [], []
         for _ in range(rounds):
             a.append(time_ms(sep, steps) / n)
             b.append(time_ms(ens, steps) / n)
-        ms_sep, ms_ens = statistics.median(a), statistics.median(b)
-        print(f"| {n} | {ms_sep:.2f} | {ms_ens:.2f} | {ms_sep / ms_ens:.2f}× |")
+            c.append(time_ms(vm, steps) / n)
+        ms_sep, ms_ens, ms_vm = statistics.median(a), statistics.median(b), statistics.median(c)
+        print(f"| {n} | {ms_sep:.2f} | {ms_ens:.2f} | {ms_sep / ms_ens:.2f}× | {ms_vm:.2f} | {ms_sep / ms_vm:.2f}× |")
     return 0
 
 

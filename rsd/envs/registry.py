@@ -223,7 +223,8 @@ def import_modules(modules: str) -> None:
         try:
             importlib.import_module(module)
         except Exception as err:
-            raise EnvError(f"cannot import {module!r} (it registers the run's env): {type(err).__name__}: {err}") \
+            raise EnvError(f"cannot import {module!r} (it registers the run's env or method): {type(err).__name__}: "
+                           f"{err}") \
                 from err
 
 

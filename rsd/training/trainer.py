@@ -360,7 +360,7 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
     run holds anything, it stops with RunDirError and changes nothing; ``restart=True`` then trains from epoch
     0 after moving what the run held into ``discarded-TIME/`` inside the run folder (nothing is deleted).
     """
-    hooks = check_callbacks(callbacks)
+    checked = check_callbacks(callbacks)
     cfg = resolve(cfg)
     validate(cfg)
     if cfg.eval_zero_shot and cfg.eval_every and not env_spec(cfg.env).tasks and not has_goals(cfg.env):
@@ -380,7 +380,7 @@ def train(cfg: TrainConfig, resume_dir: Path | None = None, *, restart: bool = F
         run = RunDir.open(Path(resume_dir))
     with run.lock():
         try:
-            return _train_locked(cfg, run, resume=resume_dir is not None, restart=restart, callbacks=hooks)
+            return _train_locked(cfg, run, resume=resume_dir is not None, restart=restart, callbacks=checked)
         except KeyboardInterrupt:
             raise TrainingInterrupted([run.path]) from None
         except OSError as e:

@@ -1,0 +1,135 @@
+"""Your own method, added from outside the package as docs/library.md ("Your own method") says: a Method subclass
+in your module, rsd.methods.register, and the module named in env_import. It trains alone and with seeds trained
+together, resumes, and bad registrations are refused clearly."""
+
+from __future__ import annotations
+
+import math
+import sys
+import textwrap
+
+import pytest
+from _tiny_train import tiny_config
+
+from rsd import methods
+from rsd.config import ConfigError, validate
+from rsd.storage.checkpoint import list_checkpoints
+from rsd.storage.runlog import read_metrics
+from rsd.training.trainer import train
+from rsd.training.vectorised import train_seeds
+
+#: The recipe's example, as a user writes it: a DIAYN-like method with a unit-variance Gaussian discriminator.
+TOY = textwrap.dedent('''
+    import torch
+
+    from rsd.methods import Method, register
+    from rsd.methods.base import gaussian_skills
+    from rsd.nets import Encoder
+    from rsd.optim import adam, finalize_metrics, gradient_step
+
+
+    class Toy(Method):
+        name = "toy"
+
+        def __init__(self, cfg, obs_dim, action_dim, skill_dim, device):
+            super().__init__(cfg, obs_dim, action_dim, skill_dim, device)
+            self.encoder = self._register("encoder", Encoder(obs_dim, skill_dim, cfg.hidden_dim, cfg.hidden_layers))
+            self.optimizers["phi"] = adam(self.encoder.parameters(), cfg.lr_phi)
+
+        def prior_skills(self, n, rng):
+            return gaussian_skills(n, self.skill_dim, rng)
+
+        def _log_q(self, batch):
+            return -0.5 * (batch.skills - self.encoder.mean(batch.next_obs)).square().sum(-1)
+
+        def update_representation(self, batch):
+            log_q = self._log_q(batch)
+            loss = -log_q.mean()
+            gradient_step(self.optimizers["phi"], loss, list(self.encoder.parameters()), self.grad_clip)
+            return finalize_metrics({"phi": loss}, {"toy_log_q": log_q.detach().mean()})
+
+        @torch.no_grad()
+        def rewards(self, batch):
+            return self._log_q(batch)
+
+        @torch.no_grad()
+        def represent(self, obs):
+            return self.encoder.mean(obs)
+
+
+    register("toy", Toy)
+''')
+
+
+@pytest.fixture
+def toy(tmp_path, monkeypatch):
+    folder = tmp_path / "user_code"
+    folder.mkdir()
+    (folder / "toy_method.py").write_text(TOY)
+    monkeypatch.syspath_prepend(str(folder))
+    yield "toy_method"
+    methods._REGISTERED.pop("toy", None)  # as a fresh process would start: neither registered nor imported
+    sys.modules.pop("toy_method", None)
+
+
+def rows_of(run):
+    return read_metrics(run).to_dicts()
+
+
+def test_a_registered_method_trains_alone_and_stacked_and_resumes(tmp_path, toy):
+    cfg = tiny_config(tmp_path / "alone", method="toy", env_import=toy, epochs=4, checkpoint_every=2)
+    run = train(cfg)
+    rows = rows_of(run)
+    assert [r["epoch"] for r in rows] == [1, 2, 3, 4]
+    trained = [r for r in rows if r["grad_steps"] > 0]
+    assert trained and all(math.isfinite(r["loss_phi"]) and math.isfinite(r["toy_log_q"]) for r in trained)
+    assert [c.name for c in list_checkpoints(run)][-1].endswith("4")
+
+    # Longer, from its checkpoint (a new process would import env_import's module the same way).
+    longer = train(tiny_config(tmp_path / "alone", method="toy", env_import=toy, epochs=6, checkpoint_every=2),
+                   resume_dir=run)
+    assert [r["epoch"] for r in rows_of(longer)] == [1, 2, 3, 4, 5, 6]
+
+    # Two seeds trained together: SAC stacked, the toy's own step seed after seed; seed 3 as the single run.
+    group = [tiny_config(tmp_path / "group", method="toy", env_import=toy, epochs=4, checkpoint_every=2, seed=s)
+             for s in (3, 4)]
+    paths = train_seeds(group, report=lambda _: None)
+    stacked = rows_of(paths[0])
+    assert [r["epoch"] for r in stacked] == [1, 2, 3, 4]
+    first = next(i for i, r in enumerate(rows) if r["grad_steps"] > 0)
+    # Its first trained epoch is the single run's up to the rounding of the stacked products.
+    assert stacked[first]["toy_log_q"] == pytest.approx(rows[first]["toy_log_q"], rel=1e-4)
+    assert stacked[first]["loss_q"] == pytest.approx(rows[first]["loss_q"], rel=1e-3)
+    assert rows_of(paths[1])[first]["toy_log_q"] != stacked[first]["toy_log_q"]  # another seed, other numbers
+
+
+def test_bad_registrations_and_unknown_methods_are_clear(tmp_path, toy):
+    from rsd.methods import METRA, Method, register, unregister
+
+    with pytest.raises(ConfigError, match="unknown method 'toy'"):
+        validate(tiny_config(tmp_path, method="toy"))  # its module not imported
+    with pytest.raises(ConfigError, match="cannot import 'no_such_module'"):
+        validate(tiny_config(tmp_path, method="toy", env_import="no_such_module"))
+    validate(tiny_config(tmp_path, method="toy", env_import=toy))
+    with pytest.raises(ConfigError, match="zero-shot goal reaching is defined for rsd"):
+        validate(tiny_config(tmp_path, method="toy", env_import=toy, eval_zero_shot=True))
+
+    class Nameless(METRA):
+        name = "other"
+
+    with pytest.raises(ValueError, match="built-in method"):
+        register("metra", METRA)
+    with pytest.raises(ValueError, match="name attribute is 'other'"):
+        register("toy2", Nameless)
+    with pytest.raises(TypeError, match="subclass of rsd.methods.Method"):
+        register("abstract", Method)
+    with pytest.raises(TypeError, match="subclass of rsd.methods.Method"):
+        register("plain", object)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="lower-case letters"):
+        register("Bad Name", METRA)
+    with pytest.raises(ValueError, match="already registered"):
+        register("toy", type("Toy", (METRA,), {"name": "toy"}))
+    with pytest.raises(ValueError, match="cannot be unregistered"):
+        unregister("rsd")
+    unregister("toy")
+    assert "toy" not in methods.method_names()
