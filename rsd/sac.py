@@ -156,6 +156,15 @@ class SAC:
 
     def update(self, batch: Batch, rewards: Tensor) -> dict[str, float]:
         """One SAC iteration on ``batch`` with intrinsic ``rewards`` [B]; metrics as Python floats."""
+        return finalize_metrics(*self.update_parts(batch, rewards))
+
+    def update_parts(self, batch: Batch, rewards: Tensor) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        """The SAC iteration: critic → actor → α → Polyak; its losses and metrics (``update_metrics``).
+
+        The one definition of the update: seeds trained together run this same code on their stacked networks
+        (rsd.training.vectorised.StackedSAC, where every tensor has a leading seed axis and ``log_alpha`` is
+        ``[n, 1]``), so each loss is a mean over the last axis.
+        """
         x = torch.cat([batch.obs, batch.skills], dim=-1)
         x_next = torch.cat([batch.next_obs, batch.skills], dim=-1)
         alpha = self.log_alpha.detach().exp()
@@ -163,9 +172,12 @@ class SAC:
         loss_q, q1 = self._critic_step(batch, rewards, x, x_next, alpha)
         loss_pi, log_pi = self._actor_step(x, alpha)
         loss_alpha = temperature_loss(self.log_alpha, log_pi, self.target_entropy)
-        gradient_step(self.opt_alpha, loss_alpha, [self.log_alpha], self.grad_clip)
+        self._gradient_step(self.opt_alpha, loss_alpha, [self.log_alpha])
         self._polyak()
-        return finalize_metrics(*update_metrics(loss_q, loss_pi, loss_alpha, self.log_alpha, q1, log_pi, rewards))
+        return update_metrics(loss_q, loss_pi, loss_alpha, self.log_alpha, q1, log_pi, rewards)
+
+    def _gradient_step(self, optimizer: torch.optim.Optimizer, loss: Tensor, params: list[Tensor]) -> None:
+        gradient_step(optimizer, loss, params, self.grad_clip)
 
     def _critic_step(
         self, batch: Batch, rewards: Tensor, x: Tensor, x_next: Tensor, alpha: Tensor
@@ -178,7 +190,7 @@ class SAC:
         with self._autocast():
             q1, q2 = self.q(x, batch.actions)
         loss_q = critic_loss(q1, q2, target)
-        gradient_step(self.opt_q, loss_q, self._q_params, self.grad_clip)
+        self._gradient_step(self.opt_q, loss_q, self._q_params)
         return loss_q, q1
 
     def _actor_step(self, x: Tensor, alpha: Tensor) -> tuple[Tensor, Tensor]:
@@ -189,7 +201,7 @@ class SAC:
                 actions, log_pi = self.policy.sample(x)
                 q1, q2 = self.q(x, actions)
             loss_pi = actor_loss(alpha, log_pi, q1, q2)
-            gradient_step(self.opt_pi, loss_pi, self._pi_params, self.grad_clip)
+            self._gradient_step(self.opt_pi, loss_pi, self._pi_params)
         finally:
             self.q.requires_grad_(True)
         return loss_pi, log_pi

@@ -27,7 +27,7 @@ from rsd.storage.checkpoint import list_checkpoints, load_checkpoint
 from rsd.storage.runlog import RunDir, read_metrics
 from rsd.training.trainer import TrainingDiverged, train
 from rsd.training.vectorised import (
-    StackedPhi,
+    StackedMethod,
     StackedSAC,
     check_group,
     train_group,
@@ -165,7 +165,7 @@ def test_each_seed_logs_what_its_single_run_logs(tmp_path, method):
                 assert np.isfinite(np.asarray(cb[name][2:], float)).all(), name
 
 
-def test_the_cpu_preset_stacks_rsd_and_metra_and_keeps_the_rest_per_seed(tmp_path):
+def test_the_cpu_preset_stacks_rsd_metra_and_diayn_and_keeps_the_rest_per_seed(tmp_path):
     from rsd.agent import build_agent
     from rsd.config import make_config, resolve
 
@@ -173,8 +173,10 @@ def test_the_cpu_preset_stacks_rsd_and_metra_and_keeps_the_rest_per_seed(tmp_pat
     for method in METHODS:
         cfg = resolve(make_config("cpu", method, "pointmaze-large", hidden_dim=32))
         m, _, _ = build_agent(cfg, 4, 2, "cpu")
-        stacked[method] = StackedPhi.supports(cfg, m)
-    assert stacked == {"rsd": True, "metra": True, "lsd": False, "diayn": False, "dads": False}
+        stacked[method] = StackedMethod.supports(cfg, m)
+    assert stacked == {"rsd": True, "metra": True, "lsd": False, "diayn": True, "dads": False}
+    discrete = resolve(make_config("cpu", "diayn", "pointmaze-large", hidden_dim=32, skill_type="discrete"))
+    assert not StackedMethod.supports(discrete, build_agent(discrete, 4, 2, "cpu")[0])
     assert StackedSAC.supports(resolve(make_config("cpu", "lsd", "pointmaze-large")))
     assert not StackedSAC.supports(resolve(make_config("cpu", "rsd", "pointmaze-large", precision="bf16")))
 

@@ -25,7 +25,7 @@ TOY = textwrap.dedent('''
     from rsd.methods import Method, register
     from rsd.methods.base import gaussian_skills
     from rsd.nets import Encoder
-    from rsd.optim import adam, finalize_metrics, gradient_step
+    from rsd.optim import adam
 
 
     class Toy(Method):
@@ -42,11 +42,13 @@ TOY = textwrap.dedent('''
         def _log_q(self, batch):
             return -0.5 * (batch.skills - self.encoder.mean(batch.next_obs)).square().sum(-1)
 
-        def update_representation(self, batch):
+        stackable = True  # representation_step and rewards work on a leading seed axis too
+
+        def representation_step(self, batch):
             log_q = self._log_q(batch)
-            loss = -log_q.mean()
-            gradient_step(self.optimizers["phi"], loss, list(self.encoder.parameters()), self.grad_clip)
-            return finalize_metrics({"phi": loss}, {"toy_log_q": log_q.detach().mean()})
+            loss = -log_q.mean(-1)
+            self._gradient_step(self.optimizers["phi"], loss, list(self.encoder.parameters()))
+            return {"phi": loss}, {"toy_log_q": log_q.detach().mean(-1)}
 
         @torch.no_grad()
         def rewards(self, batch):
@@ -90,9 +92,15 @@ def test_a_registered_method_trains_alone_and_stacked_and_resumes(tmp_path, toy)
                    resume_dir=run)
     assert [r["epoch"] for r in rows_of(longer)] == [1, 2, 3, 4, 5, 6]
 
-    # Two seeds trained together: SAC stacked, the toy's own step seed after seed; seed 3 as the single run.
+    # Two seeds trained together: SAC and the toy's own step stacked; seed 3 as the single run.
     group = [tiny_config(tmp_path / "group", method="toy", env_import=toy, epochs=4, checkpoint_every=2, seed=s)
              for s in (3, 4)]
+    from rsd.agent import build_agent
+    from rsd.config import resolve
+    from rsd.training.vectorised import StackedMethod
+
+    resolved = resolve(group[0])
+    assert StackedMethod.supports(resolved, build_agent(resolved, 4, 2, "cpu")[0])  # its own step, stacked
     paths = train_seeds(group, report=lambda _: None)
     stacked = rows_of(paths[0])
     assert [r["epoch"] for r in stacked] == [1, 2, 3, 4]

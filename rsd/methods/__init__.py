@@ -32,7 +32,8 @@ _NAME = re.compile(r"[a-z][a-z0-9_-]*")
 def register(name: str, cls: type[Method]) -> None:
     """Make ``cls`` (a concrete subclass of :class:`Method` whose ``name`` is ``name``) trainable as method
     ``name``. It draws its skills from its :meth:`Method.prior_skills` and learns with the shared SAC; seeds
-    trained together stack its SAC step (its representation step runs seed after seed). ValueError or TypeError
+    trained together stack its SAC step, and its representation step when it declares ``stackable``
+    (docs/library.md). ValueError or TypeError
     for a bad name or class, or a name already taken."""
     if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise ValueError(f"a method name is lower-case letters, digits, '_' and '-', starting with a letter; got "

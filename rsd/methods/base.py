@@ -25,6 +25,7 @@ from torch import Tensor, nn
 from rsd.batch import Batch
 from rsd.config import resolved
 from rsd.nets import autocast, observation_front
+from rsd.optim import finalize_metrics, gradient_step
 
 
 def unit_vector_skills(n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
@@ -88,9 +89,25 @@ class Method(abc.ABC):
     def prior_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """[n, d] float32 skills from the method's prior."""
 
-    @abc.abstractmethod
+    #: Whether :meth:`representation_step` and :meth:`rewards` are written for tensors with a leading seed axis
+    #: (each loss a mean over the last axis; the dual's value broadcast as ``[n, 1]``), so that seeds trained
+    #: together run them once on stacked networks (rsd.training.vectorised.StackedMethod).
+    stackable: bool = False
+
     def update_representation(self, batch: Batch) -> dict[str, float]:
-        """One representation step (φ then λ; DADS: skill dynamics); metrics as Python floats."""
+        """One representation step (φ then λ; DADS: skill dynamics); metrics as Python floats. By default the
+        step :meth:`representation_step` defines; a method may override this instead (it is then not stacked)."""
+        return finalize_metrics(*self.representation_step(batch))
+
+    def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+        """The representation step on ``batch``: its gradient steps (through :meth:`_gradient_step`), then its
+        (losses, extras) as :func:`rsd.optim.finalize_metrics` takes them."""
+        raise NotImplementedError(f"{type(self).__name__} defines neither representation_step nor "
+                                  "update_representation")
+
+    def _gradient_step(self, optimizer: torch.optim.Optimizer, loss: Tensor, params: list[Tensor]) -> None:
+        """zero_grad → backward → clip at ``grad_clip`` → step (stacked seeds: per seed)."""
+        gradient_step(optimizer, loss, params, self.grad_clip)
 
     @abc.abstractmethod
     def rewards(self, batch: Batch) -> Tensor:

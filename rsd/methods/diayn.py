@@ -14,7 +14,7 @@ from rsd.config import resolved
 from rsd.dists import diagonal_normal_log_prob
 from rsd.methods.base import Method, gaussian_skills, one_hot_skills
 from rsd.nets import Encoder
-from rsd.optim import adam, finalize_metrics, gradient_step
+from rsd.optim import adam
 
 
 class DIAYN(Method):
@@ -44,11 +44,16 @@ class DIAYN(Method):
             return -F.cross_entropy(mean.float(), batch.skills.argmax(dim=-1), reduction="none")
         return diagonal_normal_log_prob(batch.skills, mean, log_std)
 
-    def update_representation(self, batch: Batch) -> dict[str, float]:
+    @property
+    def stackable(self) -> bool:  # type: ignore[override]
+        # The discrete discriminator's cross-entropy takes its classes on axis 1, not on a seed-stacked last axis.
+        return not self.discrete
+
+    def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         log_q = self._log_q(batch)
-        loss_phi = -log_q.mean()
-        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
-        return finalize_metrics({"phi": loss_phi}, {"log_q": log_q.detach().mean()})
+        loss_phi = -log_q.mean(-1)
+        self._gradient_step(self.optimizers["phi"], loss_phi, self.phi_params)
+        return {"phi": loss_phi}, {"log_q": log_q.detach().mean(-1)}
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

@@ -12,7 +12,7 @@ from rsd.batch import Batch
 from rsd.config import resolved
 from rsd.methods.base import Method, one_hot_skills, unit_vector_skills, zero_centred
 from rsd.nets import Encoder
-from rsd.optim import Scalar, adam, finalize_metrics, gradient_step
+from rsd.optim import Scalar, adam
 
 
 def inner_product_reward(phi_s: Tensor, phi_next: Tensor, skills: Tensor) -> Tensor:
@@ -79,23 +79,28 @@ class METRA(Method):
         with self.autocast():
             return self.encoder.mean_pair(batch.obs, batch.next_obs, paired=self.paired())
 
-    def update_representation(self, batch: Batch) -> dict[str, float]:
+    @property
+    def stackable(self) -> bool:  # type: ignore[override]
+        # LSD (no dual, spectral-norm layers) is not: the stacked layers have no power iteration.
+        return self.dual_constraint and not self.spectral_norm
+
+    def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         phi_s, phi_next = self._phi_pair(batch)
         reward = inner_product_reward(phi_s, phi_next, self._directions(batch.skills))
         if not self.dual_constraint:
             loss_phi = -reward.mean()
-            gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
-            return finalize_metrics(*metra_metrics(loss_phi, reward))
+            self._gradient_step(self.optimizers["phi"], loss_phi, self.phi_params)
+            return metra_metrics(loss_phi, reward)
 
         constraint = metra_constraint(phi_s, phi_next, self.cfg.dual_slack)
         lam = self.dual.value()
         loss_phi = metra_phi_loss(reward, constraint, lam)
-        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+        self._gradient_step(self.optimizers["phi"], loss_phi, self.phi_params)
 
         constraint_mean = constraint.detach().mean(-1)
         loss_lambda = self.dual.log * constraint_mean
-        gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
-        return finalize_metrics(*metra_metrics(loss_phi, reward, (loss_lambda, lam, constraint_mean)))
+        self._gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log])
+        return metra_metrics(loss_phi, reward, (loss_lambda, lam, constraint_mean))
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

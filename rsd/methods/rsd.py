@@ -13,7 +13,7 @@ from rsd.config import resolved
 from rsd.methods.base import Method, unit_vector_skills
 from rsd.methods.metra import METRA
 from rsd.nets import Encoder
-from rsd.optim import Scalar, adam, finalize_metrics, gradient_step
+from rsd.optim import Scalar, adam
 
 DIRECTION_EPS = 1e-8
 
@@ -97,7 +97,9 @@ class RSD(Method):
             phi = self.encoder.mean(obs)
         return psi(phi, self.cfg.max_path_length)
 
-    def update_representation(self, batch: Batch) -> dict[str, float]:
+    stackable = True
+
+    def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         cfg = self.cfg
         with self.autocast():
             phi_s, phi_next, phi_0 = self.encoder.mean_pair(batch.obs, batch.next_obs, batch.s0, self.paired())
@@ -108,12 +110,12 @@ class RSD(Method):
         )
         lam = self.dual.value()
         loss_phi = -rsd_phi_objective(terms, lam, cfg.centring_weight)
-        gradient_step(self.optimizers["phi"], loss_phi, self.phi_params, self.grad_clip)
+        self._gradient_step(self.optimizers["phi"], loss_phi, self.phi_params)
 
         constraint = terms["constraint"].detach().mean(-1)
         loss_lambda = self.dual.log * constraint
-        gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log], self.grad_clip)
-        return finalize_metrics(*rsd_metrics(loss_phi, loss_lambda, lam, constraint, terms))
+        self._gradient_step(self.optimizers["dual"], loss_lambda, [self.dual.log])
+        return rsd_metrics(loss_phi, loss_lambda, lam, constraint, terms)
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:

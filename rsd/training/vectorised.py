@@ -18,15 +18,24 @@ in the single run's order, so a seed's randomness does not depend on which seeds
 are not bit-identical to a single run (a batched product sums in another order), but the arithmetic is
 the single run's.
 
-Stacked: SAC (every method) and the φ/λ step of RSD and METRA with continuous or discrete skills, on state
-observations in fp32. Everything else — LSD's spectral-norm φ, DIAYN's and DADS's representation, pixel
-observations, precision bf16 — runs seed after seed inside the same process, with the same result as
-single runs and no speed-up. docs/sweeps.md has the measurements.
+One definition of each update: the stacked step *is* the single run's code. :class:`StackedSAC` is a
+:class:`rsd.sac.SAC` whose networks carry the seed axis, and :meth:`rsd.sac.SAC.update_parts` runs on it;
+:class:`StackedMethod` is the method itself (same class, same :meth:`representation_step` and :meth:`rewards`)
+with its encoders and dual variables stacked. What this module adds is only the stacked networks, the per-seed
+clipping and noise streams, and the copies in and out.
+
+Stacked: SAC (every method) and the representation step of every method whose ``stackable`` says its step is
+written for a seed axis: RSD and METRA with continuous or discrete skills, DIAYN with continuous skills, and a
+registered method that declares it (docs/library.md), on state observations in fp32. Everything else — LSD's
+spectral-norm φ, DIAYN's discrete discriminator, DADS's skill dynamics, pixel observations, precision bf16 —
+runs its representation step seed after seed inside the same process, with the same result as single runs.
+docs/sweeps.md has the measurements.
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -47,11 +56,10 @@ from rsd.config import (
 )
 from rsd.dists import tanh_log_prob_from_standard
 from rsd.ensemble import EnsembleMLP
-from rsd.methods.metra import METRA, inner_product_reward, metra_constraint, metra_metrics, metra_phi_loss
-from rsd.methods.rsd import RSD, psi, rsd_metrics, rsd_phi_objective, rsd_phi_terms, rsd_reward
-from rsd.nets import LOG_STD_MAX, LOG_STD_MIN, MLP
-from rsd.optim import adam, deferred_metrics, metrics_to_host, named_metrics
-from rsd.sac import actor_loss, critic_loss, soft_target, temperature_loss, update_metrics
+from rsd.methods.base import Method
+from rsd.nets import LOG_STD_MAX, LOG_STD_MIN, MLP, Encoder
+from rsd.optim import Scalar, adam, deferred_metrics, metrics_to_host, named_metrics
+from rsd.sac import SAC
 from rsd.storage.checkpoint import valid_checkpoint_epochs
 from rsd.storage.runlog import Progress, RunDir, TensorBoardLog
 from rsd.training.timing import PartTimes
@@ -116,7 +124,7 @@ def _member_view(stacked: Tensor, i: int, kind: str) -> Tensor:
     """Member ``i``'s slice of a stacked tensor, shaped as the member's own parameter."""
     if kind == "weight":  # EnsembleLinear [n, in, out] ↔ nn.Linear [out, in]
         return stacked[i].T
-    if kind == "bias":  # [n, 1, out] ↔ [out]
+    if kind in ("bias", "column"):  # [n, 1, out] ↔ [out]; a scalar per member as a column [n, 1] ↔ []
         return stacked[i, 0]
     return stacked[i]  # a scalar per member: [n] ↔ []
 
@@ -138,8 +146,9 @@ class StackedParameters:
             self.pairs.append((layer.weight, [lin.weight for lin in linears], "weight"))
             self.pairs.append((layer.bias, [lin.bias for lin in linears], "bias"))
 
-    def scalar(self, stacked: Tensor, members: Sequence[Tensor]) -> None:
-        self.pairs.append((stacked, list(members), "scalar"))
+    def scalar(self, stacked: Tensor, members: Sequence[Tensor], kind: str = "scalar") -> None:
+        """A scalar per member: ``stacked`` is ``[n]`` (kind "scalar") or ``[n, 1]`` (kind "column")."""
+        self.pairs.append((stacked, list(members), kind))
 
     def optimiser(self, stacked: torch.optim.Optimizer, members: Sequence[torch.optim.Optimizer]) -> None:
         self.optimisers.append((stacked, list(members)))
@@ -241,34 +250,69 @@ def stack_batches(batches: Sequence[Batch]) -> Batch:
 # ---------------------------------------------------------------- the stacked steps
 
 
-class StackedSAC:
-    """:meth:`rsd.sac.SAC.update` for the members at once: critic → actor → α → Polyak, per-member α."""
+class _StackedPolicy(nn.Module):
+    """The members' policies as one: :meth:`rsd.nets.TanhGaussianPolicy.forward` and ``sample`` over a seed axis,
+    each seed's noise drawn from its own stream (:attr:`streams`, set for each step)."""
 
-    def __init__(self, sacs: Sequence[Any]) -> None:
+    def __init__(self, net: EnsembleMLP, action_dim: int) -> None:
+        super().__init__()
+        self.net, self.action_dim = net, action_dim
+        self.streams: Sequence[SeedStream] = ()
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        mean, log_std = self.net(x).split(self.action_dim, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        mean, log_std = self(x)
+        shape = mean.shape[1:]
+        noise = torch.stack([torch.randn(shape, generator=s.noise, device=mean.device) for s in self.streams])
+        action = torch.tanh(mean + noise * torch.exp(log_std))
+        return action, tanh_log_prob_from_standard(noise, log_std, action)
+
+
+class _StackedTwinQ(nn.Module):
+    """The members' twin Qs as one: :meth:`rsd.nets.TwinQ.forward` over a seed axis (state observations)."""
+
+    def __init__(self, q1: EnsembleMLP, q2: EnsembleMLP) -> None:
+        super().__init__()
+        self.q1, self.q2 = q1, q2
+
+    def forward(self, x: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        xa = torch.cat([x, action], dim=-1)
+        return self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
+
+
+class StackedSAC(SAC):
+    """The members' SACs as one SAC whose networks carry a seed axis: :meth:`rsd.sac.SAC.update_parts` itself runs
+    on them (per-member α as ``log_alpha [n, 1]``), each loss summed over the seeds before its backward and every
+    gradient clipped per seed."""
+
+    def __init__(self, sacs: Sequence[SAC]) -> None:  # noqa: D107 — the members' SAC.__init__ built the networks
         first = sacs[0]
         self.sacs = list(sacs)
-        self.gamma, self.tau, self.clip = first.gamma, first.tau, first.grad_clip
+        self.cfg, self.device = first.cfg, first.device
+        self.gamma, self.tau, self.grad_clip = first.gamma, first.tau, first.grad_clip
         self.target_entropy = first.target_entropy
-        self.action_dim = first.policy.action_dim
-        self.policy = _stack_like([s.policy.net for s in sacs], TANH)  # fp32 only (supports): policy_tanh is tanh
-        self.q1 = _stack_like([s.q.q1 for s in sacs], RELU)
-        self.q2 = _stack_like([s.q.q2 for s in sacs], RELU)
-        self.q1_target = _stack_like([s.q_target.q1 for s in sacs], RELU).requires_grad_(False)
-        self.q2_target = _stack_like([s.q_target.q2 for s in sacs], RELU).requires_grad_(False)
-        self.log_alpha = nn.Parameter(torch.zeros(len(sacs), device=first.log_alpha.device))
-        self.q_params = [*self.q1.parameters(), *self.q2.parameters()]
-        self.q_target_params = [*self.q1_target.parameters(), *self.q2_target.parameters()]
-        self.pi_params = list(self.policy.parameters())
-        self.opt_q = adam(self.q_params, _lr(first.opt_q))
-        self.opt_pi = adam(self.pi_params, _lr(first.opt_pi))
+        action_dim = first.policy.action_dim
+        self.policy = _StackedPolicy(_stack_like([s.policy.net for s in sacs], TANH), action_dim)  # fp32 only
+        self.q = _StackedTwinQ(_stack_like([s.q.q1 for s in sacs], RELU), _stack_like([s.q.q2 for s in sacs], RELU))
+        self.q_target = _StackedTwinQ(_stack_like([s.q_target.q1 for s in sacs], RELU),
+                                      _stack_like([s.q_target.q2 for s in sacs], RELU)).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(len(sacs), 1, device=first.log_alpha.device))
+        self._q_params = list(self.q.parameters())
+        self._q_target_params = list(self.q_target.parameters())
+        self._pi_params = list(self.policy.parameters())
+        self.opt_q = adam(self._q_params, _lr(first.opt_q))
+        self.opt_pi = adam(self._pi_params, _lr(first.opt_pi))
         self.opt_alpha = adam([self.log_alpha], _lr(first.opt_alpha))
         self.params = StackedParameters()
-        self.params.mlp(self.policy, [s.policy.net for s in sacs])
-        self.params.mlp(self.q1, [s.q.q1 for s in sacs])
-        self.params.mlp(self.q2, [s.q.q2 for s in sacs])
-        self.params.mlp(self.q1_target, [s.q_target.q1 for s in sacs])
-        self.params.mlp(self.q2_target, [s.q_target.q2 for s in sacs])
-        self.params.scalar(self.log_alpha, [s.log_alpha for s in sacs])
+        self.params.mlp(self.policy.net, [s.policy.net for s in sacs])
+        self.params.mlp(self.q.q1, [s.q.q1 for s in sacs])
+        self.params.mlp(self.q.q2, [s.q.q2 for s in sacs])
+        self.params.mlp(self.q_target.q1, [s.q_target.q1 for s in sacs])
+        self.params.mlp(self.q_target.q2, [s.q_target.q2 for s in sacs])
+        self.params.scalar(self.log_alpha, [s.log_alpha for s in sacs], kind="column")
         self.params.optimiser(self.opt_q, [s.opt_q for s in sacs])
         self.params.optimiser(self.opt_pi, [s.opt_pi for s in sacs])
         self.params.optimiser(self.opt_alpha, [s.opt_alpha for s in sacs])
@@ -277,116 +321,104 @@ class StackedSAC:
     def supports(cfg: TrainConfig) -> bool:
         return cfg.obs_type == "state" and cfg.precision == "fp32"
 
-    def _sample(self, x: Tensor, streams: Sequence[SeedStream]) -> tuple[Tensor, Tensor]:
-        mean, log_std = self.policy(x).split(self.action_dim, dim=-1)
-        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
-        shape = mean.shape[1:]
-        noise = torch.stack([torch.randn(shape, generator=s.noise, device=mean.device) for s in streams])
-        action = torch.tanh(mean + noise * torch.exp(log_std))
-        return action, tanh_log_prob_from_standard(noise, log_std, action)
+    def _gradient_step(self, optimizer: torch.optim.Optimizer, loss: Tensor, params: list[Tensor]) -> None:
+        _step(optimizer, loss.sum(), params, self.grad_clip)
 
     def step(self, b: Batch, rewards: Tensor, streams: Sequence[SeedStream]) -> dict[str, Tensor]:
-        """One :meth:`rsd.sac.SAC.update` per member, with its losses (rsd.sac's) over each member's [B]."""
-        x = torch.cat([b.obs, b.skills], dim=-1)
-        x_next = torch.cat([b.next_obs, b.skills], dim=-1)
-        alpha = self.log_alpha.detach().exp()[:, None]
-        with torch.no_grad():
-            next_actions, next_log_pi = self._sample(x_next, streams)
-            xa_next = torch.cat([x_next, next_actions], dim=-1)
-            target = soft_target(rewards, b.dones, self.q1_target(xa_next).squeeze(-1),
-                                 self.q2_target(xa_next).squeeze(-1), next_log_pi, alpha, self.gamma)
-        xa = torch.cat([x, b.actions], dim=-1)
-        q1, q2 = self.q1(xa).squeeze(-1), self.q2(xa).squeeze(-1)
-        loss_q = critic_loss(q1, q2, target)
-        _step(self.opt_q, loss_q.sum(), self.q_params, self.clip)
-
-        # The actor needs ∂Q/∂a only (as SAC._actor_step).
-        self.q1.requires_grad_(False)
-        self.q2.requires_grad_(False)
-        try:
-            actions, log_pi = self._sample(x, streams)
-            xa_new = torch.cat([x, actions], dim=-1)
-            loss_pi = actor_loss(alpha, log_pi, self.q1(xa_new).squeeze(-1), self.q2(xa_new).squeeze(-1))
-            _step(self.opt_pi, loss_pi.sum(), self.pi_params, self.clip)
-        finally:
-            self.q1.requires_grad_(True)
-            self.q2.requires_grad_(True)
-        loss_alpha = temperature_loss(self.log_alpha[:, None], log_pi, self.target_entropy)
-        _step(self.opt_alpha, loss_alpha.sum(), [self.log_alpha], self.clip)
-        with torch.no_grad():
-            torch._foreach_mul_(self.q_target_params, 1.0 - self.tau)
-            torch._foreach_add_(self.q_target_params, self.q_params, alpha=self.tau)
-        return named_metrics(*update_metrics(loss_q, loss_pi, loss_alpha, self.log_alpha, q1, log_pi, rewards))
+        """One :meth:`rsd.sac.SAC.update` per member; its metrics, each ``[n]``."""
+        self.policy.streams = streams
+        return {k: v.reshape(len(self.sacs)) for k, v in named_metrics(*self.update_parts(b, rewards)).items()}
 
 
-class StackedPhi:
-    """``update_representation`` then ``rewards`` of RSD (continuous) or METRA (either skill type) at once."""
+class _StackedEncoder(nn.Module):
+    """The members' :class:`rsd.nets.Encoder` (state observations) as one, over a seed axis: ``mean``,
+    ``mean_pair`` (one forward of the rows concatenated along the batch axis, as the encoder's fp32 forward) and
+    ``forward``."""
 
-    def __init__(self, methods: Sequence[Any]) -> None:
+    def __init__(self, mean_net: EnsembleMLP, std_net: EnsembleMLP) -> None:
+        super().__init__()
+        self.mean_net, self.std_net = mean_net, std_net
+
+    def mean(self, obs: Tensor) -> Tensor:
+        return self.mean_net(obs)
+
+    def mean_pair(self, obs: Tensor, next_obs: Tensor, extra: Tensor | None = None,
+                  paired: bool = True) -> tuple[Tensor, ...]:
+        rows = [obs, next_obs] if extra is None else [obs, next_obs, extra]
+        return self.mean_net(torch.cat(rows, dim=1)).split([r.shape[1] for r in rows], dim=1)
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        return self.mean_net(obs), self.std_net(obs).clamp(min=Encoder.MIN_LOG_STD)
+
+
+class _StackedScalar(nn.Module):
+    """The members' :class:`rsd.optim.Scalar` (λ) as one: ``log`` is ``[n]``, ``value()`` ``[n, 1]`` (it
+    multiplies ``[n, B]`` terms)."""
+
+    def __init__(self, n: int, device: torch.device) -> None:
+        super().__init__()
+        self.log = nn.Parameter(torch.zeros(n, device=device))
+
+    def value(self) -> Tensor:
+        return self.log.exp()[:, None]
+
+
+class StackedMethod:
+    """The members' method as one object of the same class whose modules carry a seed axis: the method's own
+    :meth:`representation_step` and :meth:`rewards` run on it (each gradient step's loss summed over the seeds,
+    its gradients clipped per seed). For a method whose ``stackable`` says those are written for a seed axis and
+    whose modules are state-observation encoders and scalars."""
+
+    def __init__(self, methods: Sequence[Method]) -> None:
         first = methods[0]
+        n = len(methods)
         self.methods = list(methods)
-        self.cfg = first.cfg
-        self.is_rsd = isinstance(first, RSD)
-        self.directions = first._directions if not self.is_rsd else None
-        self.clip = first.grad_clip
-        nets = [m.encoder.mean_net for m in methods]
-        self.net = _stack_like(nets, RELU)
-        self.log_lambda = nn.Parameter(torch.zeros(len(methods), device=first.device))
-        self.opt_phi = adam(self.net.parameters(), _lr(first.optimizers["phi"]))
-        self.opt_dual = adam([self.log_lambda], _lr(first.optimizers["dual"]))
         self.params = StackedParameters()
-        self.params.mlp(self.net, nets)
-        self.params.scalar(self.log_lambda, [m.dual.log for m in methods])
-        self.params.optimiser(self.opt_phi, [m.optimizers["phi"] for m in methods])
-        self.params.optimiser(self.opt_dual, [m.optimizers["dual"] for m in methods])
+        stacked: dict[str, nn.Module] = {}
+        pairs: dict[int, Tensor] = {}  # member 0's parameter → its stacked parameter
+        for name, module in first.modules.items():
+            members = [m.modules[name] for m in methods]
+            if isinstance(module, Encoder):
+                means, stds = [e.mean_net for e in members], [e.std_net for e in members]
+                out: nn.Module = _StackedEncoder(_stack_like(means, RELU), _stack_like(stds, RELU))
+                self.params.mlp(out.mean_net, means)
+                self.params.mlp(out.std_net, stds)
+            else:  # a Scalar (StackedMethod.supports)
+                out = _StackedScalar(n, first.device)
+                self.params.scalar(out.log, [s.log for s in members])
+            pairs.update({id(p): q for p, q in zip(module.parameters(), out.parameters(), strict=True)})
+            stacked[name] = out
+        # The stacked object: member 0's settings, the stacked modules under the attribute names the method's code
+        # reads, its parameter lists and optimisers over the stacked parameters.
+        view = copy.copy(first)
+        view.modules = stacked
+        for attr, value in vars(first).items():
+            if any(value is module for module in first.modules.values()):
+                setattr(view, attr, stacked[next(k for k, mod in first.modules.items() if mod is value)])
+            elif isinstance(value, list) and value and all(id(p) in pairs for p in value):
+                setattr(view, attr, [pairs[id(p)] for p in value])
+        view.optimizers = {}
+        for key, opt in first.optimizers.items():
+            params = [pairs[id(p)] for group in opt.param_groups for p in group["params"]]
+            view.optimizers[key] = adam(params, _lr(opt))
+            self.params.optimiser(view.optimizers[key], [m.optimizers[key] for m in methods])
+        clip = first.grad_clip
+        view._gradient_step = lambda opt, loss, params: _step(opt, loss.sum(), params, clip)  # type: ignore[method-assign]
+        self.view = view
 
     @staticmethod
-    def supports(cfg: TrainConfig, method: Any) -> bool:
+    def supports(cfg: TrainConfig, method: Method) -> bool:
         plain = cfg.obs_type == "state" and cfg.precision == "fp32"
-        # LSD (a METRA without the dual, with spectral-norm layers) is not stacked.
-        stackable = isinstance(method, RSD) or (isinstance(method, METRA) and method.dual_constraint
-                                                and not method.spectral_norm)
-        return plain and stackable
+        modules = all(isinstance(m, Scalar) or (isinstance(m, Encoder) and m.front is None and not
+                                                  m.mean_net.spectral_norm) for m in method.modules.values())
+        return plain and bool(method.stackable) and modules
 
     def step(self, b: Batch) -> tuple[dict[str, Tensor], Tensor]:
-        """(metrics, each [n], as the methods name them; rewards [n, B] with the updated φ)."""
-        n = b.obs.shape[1]
-        cfg = self.cfg
-        lam = self.log_lambda.exp()
-        if self.is_rsd:
-            phi = self.net(torch.cat([b.obs, b.next_obs, b.s0], dim=1))
-            t = cfg.max_path_length
-            psi_s, psi_next, psi_0 = (psi(p, t) for p in (phi[:, :n], phi[:, n:2 * n], phi[:, 2 * n:]))
-            terms = rsd_phi_terms(psi_s, psi_next, psi_0, b.skills, t, cfg.dual_slack, cfg.repr_step_scale,
-                                  cfg.repr_direction)
-            loss_phi = -rsd_phi_objective(terms, lam[:, None], cfg.centring_weight)
-            constraint = terms["constraint"]
-        else:
-            assert self.directions is not None
-            phi = self.net(torch.cat([b.obs, b.next_obs], dim=1))
-            reward = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
-            constraint = metra_constraint(phi[:, :n], phi[:, n:], cfg.dual_slack)
-            loss_phi = metra_phi_loss(reward, constraint, lam[:, None])
-        _step(self.opt_phi, loss_phi.sum(), list(self.net.parameters()), self.clip)
-        constraint_mean = constraint.detach().mean(-1)
-        loss_lambda = self.log_lambda * constraint_mean
-        _step(self.opt_dual, loss_lambda.sum(), [self.log_lambda], self.clip)
-
-        with torch.no_grad():
-            phi = self.net(torch.cat([b.obs, b.next_obs], dim=1))
-            if self.is_rsd:
-                t = cfg.max_path_length
-                rewards = rsd_reward(psi(phi[:, :n], t), psi(phi[:, n:], t), b.skills, t, cfg.repr_max_step,
-                                     cfg.repr_step_scale)
-            else:
-                assert self.directions is not None
-                rewards = inner_product_reward(phi[:, :n], phi[:, n:], self.directions(b.skills))
-        # The metrics of RSD's / METRA's update_representation, from the same definitions.
-        if self.is_rsd:
-            parts = rsd_metrics(loss_phi, loss_lambda, lam.detach(), constraint_mean, terms)
-        else:
-            parts = metra_metrics(loss_phi, reward, (loss_lambda, lam.detach(), constraint_mean))
-        return named_metrics(*parts), rewards
+        """(metrics, each [n], as the method names them; rewards [n, B] with the updated representation)."""
+        parts = self.view.representation_step(b)
+        rewards = self.view.rewards(b)
+        n = len(self.methods)
+        return {k: v.reshape(n) for k, v in named_metrics(*parts).items()}, rewards
 
 
 # ---------------------------------------------------------------- the group
@@ -398,15 +430,15 @@ class SeedGroup:
     def __init__(self, trainers: Sequence[Trainer], streams: Sequence[SeedStream]) -> None:
         self.trainers = list(trainers)
         self.streams = list(streams)
-        self._stacked: dict[tuple[int, ...], tuple[StackedPhi | None, StackedSAC | None]] = {}
+        self._stacked: dict[tuple[int, ...], tuple[StackedMethod | None, StackedSAC | None]] = {}
         #: the seeds that stopped (index → the error), left out of every later epoch
         self.failed: dict[int, BaseException] = {}
 
-    def _stacks(self, members: tuple[int, ...]) -> tuple[StackedPhi | None, StackedSAC | None]:
+    def _stacks(self, members: tuple[int, ...]) -> tuple[StackedMethod | None, StackedSAC | None]:
         if members not in self._stacked:
             ts = [self.trainers[i] for i in members]
             cfg = ts[0].cfg
-            phi = StackedPhi([t.method for t in ts]) if StackedPhi.supports(cfg, ts[0].method) else None
+            phi = StackedMethod([t.method for t in ts]) if StackedMethod.supports(cfg, ts[0].method) else None
             sac = StackedSAC([t.agent for t in ts]) if StackedSAC.supports(cfg) else None
             # A member set that changed (a seed failed, the seeds behind caught up) is not used again.
             self._stacked = {members: (phi, sac)}
