@@ -4,7 +4,7 @@
     python benches/python/bench_stacked_step_profile.py --quick         # tiny sizes (a smoke test)
 
 Builds N seeds' networks at the cpu preset (pointmaze sizes), stacks them as `rsd sweep --vectorize` does
-(`rsd.training.vectorised.StackedPhi` and `StackedSAC`) and runs their step on random minibatches, on one
+(`rsd.training.vectorised.StackedMethod` and `StackedSAC`) and runs their step on random minibatches, on one
 thread. Prints, per method and N: ms per seed per step; the share of the step's time spent in the batched
 products (``aten::bmm`` and ``aten::baddbmm``, from `torch.profiler`) and the rate they run at; and, once,
 what one thread reaches on the same kind of product (a [N, 768, 256] × [N, 256, 256] `baddbmm`) and on one
@@ -22,7 +22,7 @@ from torch.profiler import ProfilerActivity, profile
 from rsd.agent import build_agent
 from rsd.batch import Batch
 from rsd.config import make_config, resolve
-from rsd.training.vectorised import SeedStream, StackedPhi, StackedSAC, stack_batches
+from rsd.training.vectorised import SeedStream, StackedMethod, StackedSAC, stack_batches
 
 OBS, ACTION, SKILL = 4, 2, 2
 
@@ -41,7 +41,7 @@ def stacked_step(method: str, n: int, hidden: int, batch: int):
     for seed in range(n):
         torch.manual_seed(seed)
         agents.append(build_agent(cfg, OBS, ACTION, "cpu"))
-    phi, sac = StackedPhi([a[0] for a in agents]), StackedSAC([a[1] for a in agents])
+    phi, sac = StackedMethod([a[0] for a in agents]), StackedSAC([a[1] for a in agents])
     streams = [SeedStream(torch.device("cpu")) for _ in range(n)]
     g = torch.Generator().manual_seed(0)
     batches = []
