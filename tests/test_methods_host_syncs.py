@@ -78,14 +78,8 @@ def _transfers_in_one_updating_epoch(tmp_path, grad_steps: int, monkeypatch, gro
             return _real(self, *a, **k)
 
         monkeypatch.setattr(torch.Tensor, attr, counting)
-    if group:
-        SeedGroup(trainers, streams).gradient_phase((0, 1), PartTimes(EPOCH_PARTS))
-    else:
-        from rsd.batch import Batch  # noqa: F401  (run_epoch's own imports, before counting starts)
-
-        trainer = trainers[0]
-        trainer.collect_epoch = lambda times: {}  # only the gradient steps of run_epoch
-        trainer.run_epoch()
+    # A single run is a group of one: the same gradient phase, on the seed's own networks.
+    SeedGroup(trainers, streams).gradient_phase(tuple(range(len(trainers))), PartTimes(EPOCH_PARTS))
     monkeypatch.undo()
     for t in trainers:
         t.collector.close()

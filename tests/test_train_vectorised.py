@@ -75,7 +75,7 @@ def _ready_trainer(cfg):
 
 
 def _single_step(t) -> dict[str, float]:
-    """One gradient step exactly as `Trainer.run_epoch` takes it (from torch's global stream, as a run does)."""
+    """One gradient step exactly as a single run (a group of one) takes it (from torch's global stream, as a run does)."""
     from rsd.batch import Batch
 
     batch = Batch.from_numpy(t.buffer.sample(t.cfg.batch_size), t.device)

@@ -8,7 +8,8 @@
       epoch-end hooks (rsd.training.hooks): CoverCoords every `eval_every` epochs, the metrics row, a
       checkpoint every `checkpoint_every` epochs; then the user's callbacks
 
-`train(cfg)` is what the CLI calls; sweeps can call it directly. Everything a resumed run needs is in
+:class:`Trainer` holds one seed's state and the parts of its epoch; :class:`SeedGroup` is the loop, for a single
+run (a group of one) and for seeds trained together (rsd.training.vectorised). `train(cfg)` is what the CLI calls; sweeps can call it directly. Everything a resumed run needs is in
 the checkpoint (networks, optimisers, λ, α, the generator and its population, the previous-stage
 snapshot, the replay buffer, every RNG stream, the counters), so a run killed at any point continues
 from its newest valid checkpoint and reproduces the uninterrupted run's metrics on CPU.
@@ -25,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from rsd._core import CoverageGrid, TransitionBuffer
 from rsd.agent import build_agent
@@ -65,6 +67,7 @@ from rsd.training.callbacks import CallbackLike, EpochEnd, check_callbacks, epoc
 from rsd.training import hooks
 from rsd.training.diagnostics import representation_spread
 from rsd.training.skill_source import skill_source
+from rsd.training.stacked import SeedStream, StackedMethod, StackedSAC, stack_batches
 from rsd.training.timing import PartTimes
 
 #: The parts of an epoch its metrics row times (``time_<part>``).
@@ -158,29 +161,7 @@ class Trainer:
         #: the seeds whose gradient steps were stacked with this run's in its last epoch (seeds trained together)
         self.trained_with: list[int] | None = None
 
-    # ---------------------------------------------------------------- one epoch
-    def run_epoch(self) -> dict[str, float]:
-        times = PartTimes(EPOCH_PARTS)
-        row = self.collect_epoch(times)
-        if self.buffer_ready:
-            sums: dict[str, Any] = {}
-            with deferred_metrics():  # the metrics stay on the device: one transfer an epoch, not two a step
-                for _ in range(self.cfg.grad_steps_per_epoch):
-                    with times.part("sample"):
-                        batch = Batch.from_numpy(self.buffer.sample(self.cfg.batch_size), self.device)
-                    with times.part("representation"):
-                        m = self.method.update_representation(batch)
-                        rewards = self.method.rewards(batch)
-                    with times.part("sac"):
-                        m.update(self.agent.update(batch, rewards))
-                    for k, v in m.items():  # summed in float64, as Python floats were: the logged means stay
-                        v = v.double()
-                        sums[k] = sums[k] + v if k in sums else v
-            # Where a GPU's queued work is waited for; FloatingPointError names the first non-finite loss.
-            with times.part("sac"):
-                self.add_update_metrics(row, metrics_to_host(sums))
-        return self.finish_row(row, times)
-
+    # ---------------------------------------------------------------- one epoch, in parts (SeedGroup runs them)
     def collect_epoch(self, times: PartTimes) -> dict[str, float]:
         """The epoch before its gradient steps: skills, paths, buffer, coverage, final-state ψ's; its row so far."""
         cfg = self.cfg
@@ -255,35 +236,13 @@ class Trainer:
 
     # ---------------------------------------------------------------- the loop
     def run(self, n_epochs: int, callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> None:
-        """Train until epoch ``n_epochs``; after each epoch the ``callbacks`` (rsd.training.callbacks), any of which
-        may stop the run early, checkpointed."""
-        cfg = self.cfg
-        steps_per_epoch = cfg.trajectories_per_epoch * cfg.max_path_length
-        progress = Progress(total_env_steps=n_epochs * steps_per_epoch, initial_env_steps=self.env_steps,
-                            initial_grad_steps=self.grad_steps)
-        tensorboard = TensorBoardLog(self.run_dir.tensorboard_dir) if cfg.tensorboard else None
-        started = time.perf_counter()
-        try:
-            while self.epoch < n_epochs:
-                t0 = time.perf_counter()
-                try:
-                    row = self.run_epoch()
-                except FloatingPointError as err:
-                    raise self.diverged(err) from None
-                checkpointed = self.end_epoch(row, n_epochs, epoch_seconds=time.perf_counter() - t0,
-                                              wall_seconds=time.perf_counter() - started, tensorboard=tensorboard)
-                progress.update(env_steps=self.env_steps, epoch=self.epoch, grad_steps=self.grad_steps,
-                                cover=self.last_cover)
-                if self.evaluated_now:
-                    progress.summary(self.last_eval_summary)
-                if callbacks and self.ask_callbacks(callbacks, row, n_epochs, checkpointed):
-                    break
-        finally:
-            self.metrics.write()
-            progress.close()
-            if tensorboard is not None:
-                tensorboard.close()
-            self.collector.close()
+        """Train until epoch ``n_epochs``, as a group of one (:class:`SeedGroup`, the loop every run takes); after
+        each epoch the ``callbacks`` (rsd.training.callbacks), any of which may stop the run early, checkpointed.
+        TrainingDiverged when a loss turns non-finite (the last good checkpoint is kept)."""
+        group = SeedGroup([self], [SeedStream(self.device)])
+        group.run(n_epochs, callbacks=callbacks)
+        if group.failed:
+            raise group.failed[0]
 
     def ask_callbacks(self, callbacks: Sequence[Callable[[EpochEnd], bool | None]], row: dict[str, float],
                       n_epochs: int, checkpointed: bool) -> bool:
@@ -315,6 +274,186 @@ class Trainer:
         """
         return hooks.end_epoch(self, row, n_epochs, epoch_seconds=epoch_seconds, wall_seconds=wall_seconds,
                                tensorboard=tensorboard).checkpointed
+
+
+# ---------------------------------------------------------------- the loop: one seed, or several trained together
+
+
+class SeedGroup:
+    """The loop every training run takes: the trainers of one configuration's seeds, epoch by epoch. A single run
+    is a group of one; seeds trained together (rsd.training.vectorised) share each epoch's gradient phase, where
+    what can be stacked is stacked (rsd.training.stacked).
+
+        for each seed (its own torch RNG stream swapped in): skills, paths, buffer, final-state ψ's
+        G times: one minibatch per seed from its own buffer → the representation step, the SAC step
+                 (one stacked step for all seeds where the method allows it, else seed after seed)
+        for each seed: the epoch-end hooks (evaluate, log, checkpoint), then the user's callbacks
+
+    A seed that trains alone (a group of one, or a seed catching up with the others) runs its own networks,
+    never stacked ones: a single run's arithmetic is its own.
+    """
+
+    def __init__(self, trainers: Sequence[Trainer], streams: Sequence[SeedStream]) -> None:
+        self.trainers = list(trainers)
+        self.streams = list(streams)
+        self._stacked: dict[tuple[int, ...], tuple[StackedMethod | None, StackedSAC | None]] = {}
+        #: the seeds that stopped (index → the error), left out of every later epoch
+        self.failed: dict[int, BaseException] = {}
+        #: the seeds a callback stopped (checkpointed), left out of every later epoch
+        self.stopped: set[int] = set()
+
+    def _stacks(self, members: tuple[int, ...]) -> tuple[StackedMethod | None, StackedSAC | None]:
+        if len(members) == 1:  # one seed trains on its own networks: a single run's arithmetic, bit for bit
+            return None, None
+        if members not in self._stacked:
+            ts = [self.trainers[i] for i in members]
+            cfg = ts[0].cfg
+            phi = StackedMethod([t.method for t in ts]) if StackedMethod.supports(cfg, ts[0].method) else None
+            sac = StackedSAC([t.agent for t in ts]) if StackedSAC.supports(cfg) else None
+            # A member set that changed (a seed failed, the seeds behind caught up) is not used again.
+            self._stacked = {members: (phi, sac)}
+        return self._stacked[members]
+
+    def gradient_phase(self, members: tuple[int, ...], times: PartTimes) -> dict[int, dict[str, float]]:
+        """The epoch's gradient steps for ``members``; their metric sums (the diverged are in ``failed``)."""
+        ts = [self.trainers[i] for i in members]
+        streams = [self.streams[i] for i in members]
+        cfg = ts[0].cfg
+        phi, sac = self._stacks(members)
+        for part in (phi, sac):
+            if part is not None:
+                part.params.load()
+        sums: list[dict[str, Any]] = [{} for _ in members]
+        bad: dict[int, str] = {}
+        with deferred_metrics():  # every metric stays on the device until the phase ends (one transfer a seed)
+            for _ in range(cfg.grad_steps_per_epoch):
+                with times.part("sample"):
+                    batches = [Batch.from_numpy(t.buffer.sample(cfg.batch_size), t.device) for t in ts]
+                    stacked = stack_batches(batches) if phi is not None or sac is not None else None
+                per_seed: list[dict[str, Any]] = [{} for _ in members]
+                tensors: dict[str, Tensor] = {}
+                with times.part("representation"):
+                    if phi is not None:
+                        assert stacked is not None
+                        m, stacked_rewards = phi.step(stacked)
+                        tensors |= m
+                        rewards = list(stacked_rewards)
+                    else:
+                        rewards = []
+                        for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
+                            with s.active():
+                                per_seed[k] |= t.method.update_representation(batch)
+                                rewards.append(t.method.rewards(batch))
+                with times.part("sac"):
+                    if sac is not None:
+                        assert stacked is not None
+                        tensors |= sac.step(stacked, torch.stack(rewards), streams)
+                    else:
+                        for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
+                            with s.active():
+                                per_seed[k] |= t.agent.update(batch, rewards[k])
+                for name, column in tensors.items():  # [n] per metric: each seed's entry, still on the device
+                    column = column.detach().float().double()  # the value a float32 transfer gave, summed in float64
+                    for k in range(len(members)):
+                        per_seed[k][name] = column[k]
+                for k, row in enumerate(per_seed):
+                    for name, value in row.items():  # summed in float64, as Python floats were
+                        value = value.double()
+                        sums[k][name] = sums[k][name] + value if name in sums[k] else value
+        # One device→host transfer a seed, timed with the SAC step: on a GPU it is where the host waits for the
+        # phase's kernels. A seed whose loss went non-finite is named and left as it was before the phase.
+        with times.part("sac"):
+            for k in range(len(members)):
+                try:
+                    sums[k] = metrics_to_host(sums[k])
+                except FloatingPointError as err:
+                    bad[k] = str(err)
+        keep = [k for k in range(len(members)) if k not in bad]
+        for part in (phi, sac):
+            if part is not None:
+                part.params.store(keep)
+        for k, why in bad.items():
+            i = members[k]
+            self.failed[i] = self.trainers[i].diverged(FloatingPointError(why))
+        return {members[k]: sums[k] for k in keep}
+
+    def run(self, n_epochs: int, report: Callable[[str], None] = print,
+            callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> None:
+        """Train every seed to ``n_epochs``; a seed that fails is reported and left out, the others go on; one
+        whose callbacks ask to stop is checkpointed and left out."""
+        alone = len(self.trainers) == 1
+        steps_per_epoch = self.trainers[0].cfg.trajectories_per_epoch * self.trainers[0].cfg.max_path_length
+        progress = Progress(total_env_steps=len(self.trainers) * n_epochs * steps_per_epoch,
+                            initial_env_steps=sum(t.env_steps for t in self.trainers),
+                            initial_grad_steps=sum(t.grad_steps for t in self.trainers))
+        boards = [TensorBoardLog(t.run_dir.tensorboard_dir) if t.cfg.tensorboard else None for t in self.trainers]
+        started = time.perf_counter()
+        try:
+            while True:
+                waiting = [i for i, t in enumerate(self.trainers)
+                           if i not in self.failed and i not in self.stopped and t.epoch < n_epochs]
+                if not waiting:
+                    break
+                # Seeds resumed from different epochs: the ones behind train alone until they catch up.
+                epoch = min(self.trainers[i].epoch for i in waiting)
+                members = tuple(i for i in waiting if self.trainers[i].epoch == epoch)
+                self._epoch(members, n_epochs, started, boards, progress, report, callbacks)
+                live = [t for i, t in enumerate(self.trainers) if i not in self.failed]
+                progress.update(env_steps=sum(t.env_steps for t in self.trainers),
+                                epoch=min((t.epoch for t in live), default=epoch),
+                                grad_steps=sum(t.grad_steps for t in self.trainers),
+                                cover=self.trainers[0].last_cover if alone else None)
+        finally:
+            for t in self.trainers:
+                t.metrics.write()
+                t.collector.close()
+            for board in boards:
+                if board is not None:
+                    board.close()
+            progress.close()
+
+    def _epoch(self, members: tuple[int, ...], n_epochs: int, started: float, boards: list[Any],
+               progress: Progress, report: Callable[[str], None],
+               callbacks: Sequence[Callable[[EpochEnd], bool | None]]) -> None:
+        alone = len(self.trainers) == 1
+        t0 = time.perf_counter()
+        own = {i: PartTimes(EPOCH_PARTS) for i in members}
+        rows: dict[int, dict[str, float]] = {}
+        for i in members:
+            with self.streams[i].active():
+                rows[i] = self.trainers[i].collect_epoch(own[i])
+        ready = tuple(i for i in members if self.trainers[i].buffer_ready)
+        if not alone:
+            for i in members:  # what the group resume checks (common_resume_epoch)
+                self.trainers[i].trained_with = [self.trainers[j].cfg.seed for j in members]
+        if ready:
+            shared = PartTimes(EPOCH_PARTS)
+            sums = self.gradient_phase(ready, shared)
+            for i in ready:
+                if i in sums:
+                    self.trainers[i].add_update_metrics(rows[i], sums[i])
+                    for part, seconds in shared.seconds.items():  # each seed's share of the shared work
+                        own[i].seconds[part] += seconds / len(ready)
+        alive = [i for i in members if i not in self.failed]
+        spent = time.perf_counter() - t0
+        for i in alive:
+            t = self.trainers[i]
+            row = t.finish_row(rows[i], own[i])
+            with self.streams[i].active():
+                try:
+                    checkpointed = t.end_epoch(row, n_epochs, epoch_seconds=spent / len(members),
+                                               wall_seconds=time.perf_counter() - started, tensorboard=boards[i])
+                except TrainingDiverged as err:
+                    self.failed[i] = err
+                    continue
+                if t.evaluated_now:
+                    progress.summary(t.last_eval_summary if alone else f"seed {t.cfg.seed}: {t.last_eval_summary}")
+                if callbacks and t.ask_callbacks(callbacks, row, n_epochs, checkpointed):
+                    self.stopped.add(i)
+        if not alone:
+            for i in members:
+                if i in self.failed:  # it failed in this epoch: later epochs leave it out
+                    report(f"seed {self.trainers[i].cfg.seed} stopped: {self.failed[i]}")
 
 
 def native_cpu_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool | None:
