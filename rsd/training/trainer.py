@@ -332,14 +332,14 @@ class SeedGroup:
                     stacked = stack_batches(batches) if phi is not None or sac is not None else None
                 per_seed: list[dict[str, Any]] = [{} for _ in members]
                 tensors: dict[str, Tensor] = {}
+                rewards: Tensor | list[Tensor]
                 with times.part("representation"):
                     if phi is not None:
                         assert stacked is not None
-                        m, stacked_rewards = phi.step(stacked)
+                        m, rewards = phi.step(stacked)  # [n, B]
                         tensors |= m
-                        rewards = list(stacked_rewards)
                     else:
-                        rewards = []
+                        rewards = []  # one [B] a seed
                         for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
                             with s.active():
                                 per_seed[k] |= t.method.update_representation(batch)
@@ -347,7 +347,8 @@ class SeedGroup:
                 with times.part("sac"):
                     if sac is not None:
                         assert stacked is not None
-                        tensors |= sac.step(stacked, torch.stack(rewards), streams)
+                        rows = rewards if isinstance(rewards, Tensor) else torch.stack(rewards)
+                        tensors |= sac.step(stacked, rows, streams)
                     else:
                         for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
                             with s.active():
