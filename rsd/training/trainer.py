@@ -160,6 +160,7 @@ class Trainer:
         self.evaluated_now = False  # whether the epoch just ended was evaluated
         #: the seeds whose gradient steps were stacked with this run's in its last epoch (seeds trained together)
         self.trained_with: list[int] | None = None
+        self._alone: SeedGroup | None = None  # run_epoch's group of one
 
     # ---------------------------------------------------------------- one epoch, in parts (SeedGroup runs them)
     def collect_epoch(self, times: PartTimes) -> dict[str, float]:
@@ -235,6 +236,17 @@ class Trainer:
                         config=self.cfg, trained_with=self.trained_with)
 
     # ---------------------------------------------------------------- the loop
+    def run_epoch(self) -> dict[str, float]:
+        """One epoch's collection and gradient steps as the loop takes them, without its end (no evaluation, row
+        or checkpoint): its row. For benchmarks and tests that time or inspect single epochs; TrainingDiverged
+        when a loss turns non-finite."""
+        if self._alone is None:
+            self._alone = SeedGroup([self], [SeedStream(self.device)])
+        rows = self._alone.train_epoch((0,))
+        if self._alone.failed:
+            raise self._alone.failed.pop(0)
+        return rows[0]
+
     def run(self, n_epochs: int, callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> None:
         """Train until epoch ``n_epochs``, as a group of one (:class:`SeedGroup`, the loop every run takes); after
         each epoch the ``callbacks`` (rsd.training.callbacks), any of which may stop the run early, checkpointed.
@@ -413,18 +425,16 @@ class SeedGroup:
                     board.close()
             progress.close()
 
-    def _epoch(self, members: tuple[int, ...], n_epochs: int, started: float, boards: list[Any],
-               progress: Progress, report: Callable[[str], None],
-               callbacks: Sequence[Callable[[EpochEnd], bool | None]]) -> None:
-        alone = len(self.trainers) == 1
-        t0 = time.perf_counter()
+    def train_epoch(self, members: tuple[int, ...]) -> dict[int, dict[str, float]]:
+        """One epoch of ``members`` before its end: each seed's collection (its own stream swapped in), then the
+        shared gradient phase; each live seed's finished row (the diverged are in ``failed``)."""
         own = {i: PartTimes(EPOCH_PARTS) for i in members}
         rows: dict[int, dict[str, float]] = {}
         for i in members:
             with self.streams[i].active():
                 rows[i] = self.trainers[i].collect_epoch(own[i])
         ready = tuple(i for i in members if self.trainers[i].buffer_ready)
-        if not alone:
+        if len(self.trainers) > 1:
             for i in members:  # what the group resume checks (common_resume_epoch)
                 self.trainers[i].trained_with = [self.trainers[j].cfg.seed for j in members]
         if ready:
@@ -435,11 +445,17 @@ class SeedGroup:
                     self.trainers[i].add_update_metrics(rows[i], sums[i])
                     for part, seconds in shared.seconds.items():  # each seed's share of the shared work
                         own[i].seconds[part] += seconds / len(ready)
-        alive = [i for i in members if i not in self.failed]
+        return {i: self.trainers[i].finish_row(rows[i], own[i]) for i in members if i not in self.failed}
+
+    def _epoch(self, members: tuple[int, ...], n_epochs: int, started: float, boards: list[Any],
+               progress: Progress, report: Callable[[str], None],
+               callbacks: Sequence[Callable[[EpochEnd], bool | None]]) -> None:
+        alone = len(self.trainers) == 1
+        t0 = time.perf_counter()
+        rows = self.train_epoch(members)
         spent = time.perf_counter() - t0
-        for i in alive:
+        for i, row in rows.items():
             t = self.trainers[i]
-            row = t.finish_row(rows[i], own[i])
             with self.streams[i].active():
                 try:
                     checkpointed = t.end_epoch(row, n_epochs, epoch_seconds=spent / len(members),
