@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor, nn
 
-from rsd.nets import MLP
+from rsd.nets import MLP, SpectralLinear, spectral_sigma
 
 
 class EnsembleLinear(nn.Module):
@@ -55,15 +55,57 @@ class EnsembleLinear(nn.Module):
         return out
 
 
-class EnsembleMLP(nn.Module):
-    """``n`` MLPs of one shape (hidden layers with ``activation``, a linear output)."""
+class EnsembleSpectralLinear(EnsembleLinear):
+    """``n`` :class:`rsd.nets.SpectralLinear` layers (LSD's φ): each member's weight divided by its own spectral
+    norm estimate, the power iteration run on the members' ``u`` ``[n, out]`` and ``v`` ``[n, in]`` together by
+    the rule the single layer uses (:func:`rsd.nets.spectral_sigma`)."""
 
-    def __init__(self, n: int, sizes: Sequence[int], activation: Callable[[Tensor], Tensor] = torch.relu) -> None:
+    _u: Tensor
+    _v: Tensor
+
+    def __init__(self, n: int, in_features: int, out_features: int, power_iterations: int = 1,
+                 eps: float = 1e-12) -> None:
+        super().__init__(n, in_features, out_features)
+        self.power_iterations, self.eps = power_iterations, eps
+        self.register_buffer("_u", torch.nn.functional.normalize(torch.randn(n, out_features), dim=-1, eps=eps))
+        self.register_buffer("_v", torch.nn.functional.normalize(torch.randn(n, in_features), dim=-1, eps=eps))
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 3 or x.shape[0] != self.n:
+            raise ValueError(f"input must have shape [n={self.n}, batch, features]; got {tuple(x.shape)}")
+        # weight is [n, in, out]: member i's nn.Linear weight [out, in] is weight[i].T
+        sigma = spectral_sigma(self.weight.mT, self._u, self._v, self.power_iterations, self.eps,
+                               update=self.training)
+        return torch.baddbmm(self.bias, x, self.weight / sigma)
+
+    @classmethod
+    def from_linears(cls, layers: Sequence[nn.Linear]) -> EnsembleLinear:
+        """The spectral-norm layers stacked, their power-iteration vectors and settings with them (copies)."""
+        spectral = [layer for layer in layers if isinstance(layer, SpectralLinear)]
+        if len(spectral) != len(layers):
+            raise ValueError("EnsembleSpectralLinear stacks SpectralLinear layers only")
+        out = super().from_linears(layers)
+        assert isinstance(out, EnsembleSpectralLinear)
+        with torch.no_grad():
+            out._u.copy_(torch.stack([layer._u for layer in spectral]))
+            out._v.copy_(torch.stack([layer._v for layer in spectral]))
+        out.power_iterations, out.eps = spectral[0].power_iterations, spectral[0].eps
+        return out
+
+
+class EnsembleMLP(nn.Module):
+    """``n`` MLPs of one shape (hidden layers with ``activation``, a linear output), every layer spectrally
+    normalised with ``spectral_norm`` (as :class:`rsd.nets.MLP`'s)."""
+
+    def __init__(self, n: int, sizes: Sequence[int], activation: Callable[[Tensor], Tensor] = torch.relu,
+                 spectral_norm: bool = False) -> None:
         super().__init__()
         if len(sizes) < 2:
             raise ValueError(f"sizes must list at least the input and output widths; got {list(sizes)}")
-        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        layer = EnsembleSpectralLinear if spectral_norm else EnsembleLinear
+        self.layers = nn.ModuleList(layer(n, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
         self.activation = activation
+        self.spectral_norm = spectral_norm
 
     def forward(self, x: Tensor) -> Tensor:
         for layer in self.layers[:-1]:
@@ -72,15 +114,16 @@ class EnsembleMLP(nn.Module):
 
     @classmethod
     def from_mlps(cls, mlps: Sequence[MLP]) -> EnsembleMLP:
-        """Stack :class:`rsd.nets.MLP` networks of one shape (no spectral norm)."""
-        if any(m.spectral_norm for m in mlps):
-            raise ValueError("spectral-norm MLPs (LSD's φ) cannot be stacked")
+        """Stack :class:`rsd.nets.MLP` networks of one shape (all with spectral norm, or none)."""
         first = mlps[0]
+        if any(m.spectral_norm != first.spectral_norm for m in mlps):
+            raise ValueError("MLPs with and without spectral norm cannot be stacked together")
         sizes = [first.hidden[0].in_features, *(h.out_features for h in first.hidden), first.output.out_features]
-        out = cls(len(mlps), sizes, first.activation)
+        out = cls(len(mlps), sizes, first.activation, first.spectral_norm)
+        layer = EnsembleSpectralLinear if first.spectral_norm else EnsembleLinear
         for k in range(len(sizes) - 1):
             layers = [(list(m.hidden) + [m.output])[k] for m in mlps]
-            out.layers[k] = EnsembleLinear.from_linears(layers)
+            out.layers[k] = layer.from_linears(layers)
         return out
 
     def member_weights(self, i: int) -> list[tuple[Tensor, Tensor]]:

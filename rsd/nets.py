@@ -114,6 +114,37 @@ def xavier_normal_scaled(tensor: Tensor, gain: float = 1.0, multiplier: float = 
         return tensor.normal_(0.0, std * multiplier)
 
 
+def _matvec(m: Tensor, x: Tensor) -> Tensor:
+    """``m @ x`` for one matrix ``[r, c]`` and ``x [c]`` (``torch.mv``), or for stacked ones ``[n, r, c]`` and
+    ``x [n, c]`` (one batched product)."""
+    return torch.mv(m, x) if m.ndim == 2 else torch.bmm(m, x.unsqueeze(-1)).squeeze(-1)
+
+
+def spectral_sigma(weight: Tensor, u: Tensor, v: Tensor, iterations: int, eps: float, update: bool) -> Tensor:
+    """The spectral norm estimate σ = uᵀWv of ``weight`` (``[out, in]``, as nn.Linear stores it, or stacked
+    ``[n, out, in]`` with ``u [n, out]``, ``v [n, in]``), with gradient through W; shaped to divide ``weight``.
+
+    With ``update`` (a forward in training mode) the buffers ``u`` and ``v`` first take ``iterations`` power
+    iterations (v, then u), in place and without gradient. Runs in fp32 outside autocast. One definition for a
+    single layer (:class:`SpectralLinear`) and for seeds stacked (:class:`rsd.ensemble.EnsembleLinear`).
+    """
+    with torch.autocast(device_type=weight.device.type, enabled=False):
+        if update:
+            with torch.no_grad():
+                new_u, new_v = u, v
+                for _ in range(iterations):
+                    new_v = F.normalize(_matvec(weight.mT, new_u), dim=-1, eps=eps)
+                    new_u = F.normalize(_matvec(weight, new_v), dim=-1, eps=eps)
+                u.copy_(new_u)
+                v.copy_(new_v)
+        # Clones: the buffers are overwritten by the next forward, possibly before this one's backward.
+        u, v = u.clone(), v.clone()
+        wv = _matvec(weight, v)
+        if weight.ndim == 2:
+            return torch.dot(u, wv)
+        return (u * wv).sum(-1)[:, None, None]
+
+
 class SpectralLinear(nn.Linear):
     """A linear layer whose weight is divided by its spectral norm, estimated by power iteration.
 
@@ -135,19 +166,8 @@ class SpectralLinear(nn.Linear):
         self.register_buffer("_v", F.normalize(torch.randn(in_features), dim=0, eps=eps))
 
     def normalised_weight(self) -> Tensor:
-        weight = self.weight
-        with torch.autocast(device_type=weight.device.type, enabled=False):
-            if self.training:
-                with torch.no_grad():
-                    u, v = self._u, self._v
-                    for _ in range(self.power_iterations):
-                        v = F.normalize(torch.mv(weight.t(), u), dim=0, eps=self.eps)
-                        u = F.normalize(torch.mv(weight, v), dim=0, eps=self.eps)
-                    self._u.copy_(u)
-                    self._v.copy_(v)
-            # Clones: the buffers are overwritten by the next forward, possibly before this one's backward.
-            sigma = torch.dot(self._u.clone(), torch.mv(weight, self._v.clone()))
-            return weight / sigma
+        return self.weight / spectral_sigma(self.weight, self._u, self._v, self.power_iterations, self.eps,
+                                            update=self.training)
 
     def forward(self, x: Tensor) -> Tensor:
         return F.linear(x, self.normalised_weight(), self.bias)
@@ -289,6 +309,19 @@ def policy_tanh(x: Tensor) -> Tensor:
     return torch.tanh(x)
 
 
+def gaussian_head(out: Tensor, action_dim: int) -> tuple[Tensor, Tensor]:
+    """The policy head's output (last axis ``2·action_dim``) as (mean, log-std clamped to the authors' range)."""
+    mean, log_std = out.split(action_dim, dim=-1)
+    return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+
+def squashed_sample(mean: Tensor, log_std: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
+    """(tanh(mean + noise·σ), its log-probability) for standard-normal ``noise`` of the mean's shape."""
+    action = torch.tanh(mean + noise * torch.exp(log_std))
+    # (u − μ)/σ is exactly the noise, so use it rather than re-deriving it with rounding error.
+    return action, tanh_log_prob_from_standard(noise, log_std, action)
+
+
 class TanhGaussianPolicy(nn.Module):
     """π(a | [s, z]): shared tanh trunk, mean and log-std heads (one fused linear), TanhNormal output."""
 
@@ -316,17 +349,12 @@ class TanhGaussianPolicy(nn.Module):
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(mean, clamped log-std) of the pre-tanh Gaussian, fp32."""
-        out = _at_least_fp32(self.net(x if self.front is None else self.front(x)))
-        mean, log_std = out.split(self.action_dim, dim=-1)
-        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return gaussian_head(_at_least_fp32(self.net(x if self.front is None else self.front(x))), self.action_dim)
 
     def sample(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Reparameterised (action, log π(action)) using the pre-tanh value."""
         mean, log_std = self(x)
-        noise = torch.randn_like(mean)
-        action = torch.tanh(mean + noise * torch.exp(log_std))
-        # (u − μ)/σ is exactly the noise, so use it rather than re-deriving it with rounding error.
-        return action, tanh_log_prob_from_standard(noise, log_std, action)
+        return squashed_sample(mean, log_std, torch.randn_like(mean))
 
     def mode(self, x: Tensor) -> Tensor:
         return torch.tanh(self(x)[0])

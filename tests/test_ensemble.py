@@ -8,9 +8,10 @@ from rsd.ensemble import EnsembleLinear, EnsembleMLP
 from rsd.nets import MLP
 
 
-def mlps(n, seed=0):
+def mlps(n, seed=0, spectral_norm=False):
     torch.manual_seed(seed)
-    return [MLP(5, 3, 16, 2, torch.relu, nn.init.xavier_uniform_, nn.init.xavier_uniform_) for _ in range(n)]
+    return [MLP(5, 3, 16, 2, torch.relu, nn.init.xavier_uniform_, nn.init.xavier_uniform_, spectral_norm=spectral_norm)
+            for _ in range(n)]
 
 
 def test_linear_equals_the_separate_layers():
@@ -21,19 +22,27 @@ def test_linear_equals_the_separate_layers():
     torch.testing.assert_close(ens(x), torch.stack([layer(x[i]) for i, layer in enumerate(layers)]))
 
 
+@pytest.mark.parametrize("spectral_norm", [False, True], ids=["plain", "spectral-norm"])
 @pytest.mark.parametrize("n", [1, 2, 5])
-def test_mlp_forward_and_gradients_equal_the_separate_networks(n):
-    nets = mlps(n)
+def test_mlp_forward_and_gradients_equal_the_separate_networks(n, spectral_norm):
+    nets = mlps(n, spectral_norm=spectral_norm)
     ens = EnsembleMLP.from_mlps(nets)
     x = torch.randn(n, 32, 5)
     target = torch.randn(n, 32, 3)
-    separate = torch.stack([net(x[i]) for i, net in enumerate(nets)])
-    stacked = ens(x)
-    torch.testing.assert_close(stacked, separate, rtol=1e-5, atol=1e-6)
+    for _ in range(3):  # spectral norm: every forward advances each member's power iteration, the same way
+        outputs = [net(x[i]) for i, net in enumerate(nets)]
+        stacked = ens(x)
+        torch.testing.assert_close(stacked, torch.stack(outputs), rtol=1e-5, atol=1e-6)
+    if spectral_norm:
+        for k, layer in enumerate(ens.layers):
+            for i, net in enumerate(nets):
+                member = [*net.hidden, net.output][k]
+                torch.testing.assert_close(layer._u[i], member._u, rtol=1e-5, atol=1e-6)
+                torch.testing.assert_close(layer._v[i], member._v, rtol=1e-5, atol=1e-6)
     # The summed loss gives each member exactly its own network's gradient.
     ((stacked - target) ** 2).mean(dim=(1, 2)).sum().backward()
     for i, net in enumerate(nets):
-        ((net(x[i]) - target[i]) ** 2).mean().backward()
+        ((outputs[i] - target[i]) ** 2).mean().backward()
         grads = [(layer.weight.grad, layer.bias.grad) for layer in [*net.hidden, net.output]]
         for k, (gw, gb) in enumerate(grads):
             torch.testing.assert_close(ens.layers[k].weight.grad[i], gw.T, rtol=1e-5, atol=1e-6)
@@ -61,4 +70,4 @@ def test_bad_shapes_are_refused():
     with pytest.raises(ValueError, match=">= 1"):
         EnsembleLinear(0, 3, 4)
     with pytest.raises(ValueError, match="spectral"):
-        EnsembleMLP.from_mlps([MLP(5, 3, 8, 1, torch.relu, nn.init.xavier_uniform_, None, spectral_norm=True)])
+        EnsembleMLP.from_mlps([*mlps(1), *mlps(1, spectral_norm=True)])

@@ -60,3 +60,27 @@ def test_a_callback_that_is_not_callable_is_refused_before_a_run_folder_exists(t
     with pytest.raises(TypeError, match=r"callbacks\[0\]"):
         rsd.train(tiny_config(tmp_path, "metra", epochs=2), callbacks=[42])
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_trainer_has_everything_the_epoch_end_hooks_use(tmp_path):
+    import dataclasses
+    import typing
+
+    from rsd.config import resolve
+    from rsd.storage.runlog import RunDir
+    from rsd.training import hooks
+    from rsd.training.trainer import open_trainer
+
+    cfg = resolve(tiny_config(tmp_path, "metra", epochs=1))
+    trainer = open_trainer(cfg, RunDir.create(cfg), resume=False, restart=False)
+    try:
+        assert isinstance(trainer, hooks.Trainer)
+        members = typing.get_type_hints(hooks.Trainer)
+        assert {"cfg", "run_dir", "metrics", "epoch"} <= set(members)
+        # The check can fail: an object without one of the members is not a hooks.Trainer.
+        lacking = dataclasses.make_dataclass("Lacking", [(name, object) for name in members if name != "epoch"])
+        partial = lacking(**{name: getattr(trainer, name) for name in members if name != "epoch"})
+        partial.checkpoint = trainer.checkpoint
+        assert not isinstance(partial, hooks.Trainer)
+    finally:
+        trainer.collector.close()

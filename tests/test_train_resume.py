@@ -36,6 +36,26 @@ def test_stop_and_resume_matches_uninterrupted(tmp_path, method):
     assert a.equals(b), f"metrics differ:\n{a}\n{b}"
 
 
+def test_training_in_two_calls_draws_what_one_call_draws(tmp_path):
+    """Trainer.run(3) then run(6) trains as run(6) does: the run's random stream goes on between the calls
+    (it must not start again from torch's global state, which the run leaves untouched)."""
+    from rsd.config import resolve
+    from rsd.storage.runlog import RunDir
+    from rsd.training.trainer import open_trainer
+
+    def trainer(root):
+        cfg = resolve(tiny_config(root, "metra", epochs=6))
+        return open_trainer(cfg, RunDir.create(cfg), resume=False, restart=False)
+
+    one, two = trainer(tmp_path / "a"), trainer(tmp_path / "b")
+    one.run(6)
+    two.run(3)
+    two.run(6)
+    a, b = comparable(one.run_dir.path), comparable(two.run_dir.path)
+    assert a.height == b.height == 6
+    assert a.equals(b), f"metrics differ:\n{a}\n{b}"
+
+
 def kitchen_config(tmp_path, method: str, epochs: int, **overrides):
     """A tiny discrete-skill kitchen run (state observations unless overridden)."""
     return dataclasses.replace(tiny_config(tmp_path, method, epochs=epochs), env="kitchen", skill_type="discrete",

@@ -109,9 +109,10 @@ def _close(actual, desired, what):
     assert _difference(actual, desired) <= STEP_TOL, (what, _difference(actual, desired))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", [*METHODS, "diayn-discrete", "metra-discrete"])
 def test_one_stacked_step_is_each_seeds_single_step(tmp_path, method):
-    cfg = tiny_config(tmp_path, method, epochs=2, grad_steps_per_epoch=1)
+    method, _, skills = method.partition("-")
+    cfg = tiny_config(tmp_path, method, epochs=2, grad_steps_per_epoch=1, skill_type=skills or "continuous")
     from rsd.training.timing import PartTimes
     from rsd.training.trainer import EPOCH_PARTS
     from rsd.training.vectorised import SeedGroup, SeedStream
@@ -165,7 +166,7 @@ def test_each_seed_logs_what_its_single_run_logs(tmp_path, method):
                 assert np.isfinite(np.asarray(cb[name][2:], float)).all(), name
 
 
-def test_the_cpu_preset_stacks_rsd_metra_and_diayn_and_keeps_the_rest_per_seed(tmp_path):
+def test_the_cpu_preset_stacks_every_method_but_dads(tmp_path):
     from rsd.agent import build_agent
     from rsd.config import make_config, resolve
 
@@ -174,9 +175,9 @@ def test_the_cpu_preset_stacks_rsd_metra_and_diayn_and_keeps_the_rest_per_seed(t
         cfg = resolve(make_config("cpu", method, "pointmaze-large", hidden_dim=32))
         m, _, _ = build_agent(cfg, 4, 2, "cpu")
         stacked[method] = StackedMethod.supports(cfg, m)
-    assert stacked == {"rsd": True, "metra": True, "lsd": False, "diayn": True, "dads": False}
+    assert stacked == {"rsd": True, "metra": True, "lsd": True, "diayn": True, "dads": False}
     discrete = resolve(make_config("cpu", "diayn", "pointmaze-large", hidden_dim=32, skill_type="discrete"))
-    assert not StackedMethod.supports(discrete, build_agent(discrete, 4, 2, "cpu")[0])
+    assert StackedMethod.supports(discrete, build_agent(discrete, 4, 2, "cpu")[0])
     assert StackedSAC.supports(resolve(make_config("cpu", "lsd", "pointmaze-large")))
     assert not StackedSAC.supports(resolve(make_config("cpu", "rsd", "pointmaze-large", precision="bf16")))
 

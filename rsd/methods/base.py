@@ -91,7 +91,7 @@ class Method(abc.ABC):
 
     #: Whether :meth:`representation_step` and :meth:`rewards` are written for tensors with a leading seed axis
     #: (each loss a mean over the last axis; the dual's value broadcast as ``[n, 1]``), so that seeds trained
-    #: together run them once on stacked networks (rsd.training.vectorised.StackedMethod).
+    #: together run them once on stacked networks (rsd.training.stacked.StackedMethod).
     stackable: bool = False
 
     def update_representation(self, batch: Batch) -> dict[str, float]:

@@ -6,7 +6,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from rsd.batch import Batch
@@ -40,14 +39,14 @@ class DIAYN(Method):
         with self.autocast():
             mean, log_std = self.encoder(batch.next_obs)
         if self.discrete:
-            # METRA's discrete DIAYN: the mean is the logits of a categorical q(z | s'), log q = −cross-entropy.
-            return -F.cross_entropy(mean.float(), batch.skills.argmax(dim=-1), reduction="none")
+            # METRA's discrete DIAYN: the mean is the logits of a categorical q(z | s'), log q = −cross-entropy,
+            # written over the last axis (the values of F.cross_entropy, which takes its classes on axis 1).
+            log_p = mean.float().log_softmax(dim=-1)
+            return log_p.gather(-1, batch.skills.argmax(dim=-1, keepdim=True)).squeeze(-1)
         return diagonal_normal_log_prob(batch.skills, mean, log_std)
 
-    @property
-    def stackable(self) -> bool:  # type: ignore[override]
-        # The discrete discriminator's cross-entropy takes its classes on axis 1, not on a seed-stacked last axis.
-        return not self.discrete
+    #: Every loss is a mean over the last (batch) axis, so the step runs on seeds stacked as well.
+    stackable = True
 
     def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         log_q = self._log_q(batch)

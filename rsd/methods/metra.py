@@ -79,16 +79,15 @@ class METRA(Method):
         with self.autocast():
             return self.encoder.mean_pair(batch.obs, batch.next_obs, paired=self.paired())
 
-    @property
-    def stackable(self) -> bool:  # type: ignore[override]
-        # LSD (no dual, spectral-norm layers) is not: the stacked layers have no power iteration.
-        return self.dual_constraint and not self.spectral_norm
+    #: Every step below reduces over the last (batch) axis only, so it runs on seeds stacked as well (LSD's
+    #: spectral-norm layers included: rsd.ensemble.EnsembleSpectralLinear).
+    stackable = True
 
     def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         phi_s, phi_next = self._phi_pair(batch)
         reward = inner_product_reward(phi_s, phi_next, self._directions(batch.skills))
         if not self.dual_constraint:
-            loss_phi = -reward.mean()
+            loss_phi = -reward.mean(-1)
             self._gradient_step(self.optimizers["phi"], loss_phi, self.phi_params)
             return metra_metrics(loss_phi, reward)
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 from rsd.config import TrainConfig
 from rsd.evaluation.run import EvalOutcome, EvalRequest, evaluate_agent
@@ -26,8 +26,10 @@ from rsd.evaluation.run import store as store_evaluation
 from rsd.storage.runlog import MetricsLog, RunDir, TensorBoardLog
 
 
+@runtime_checkable
 class Trainer(Protocol):
-    """What the hooks read and write of the run (rsd.training.trainer.Trainer has it)."""
+    """What the hooks read and write of the run. rsd.training.trainer.Trainer has it: a test checks every member
+    on a live trainer (tests/test_train_callbacks.py), so the two cannot drift apart."""
 
     cfg: TrainConfig
     run_dir: RunDir

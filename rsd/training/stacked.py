@@ -22,10 +22,9 @@ from torch import Tensor, nn
 
 from rsd.batch import Batch
 from rsd.config import TrainConfig
-from rsd.dists import tanh_log_prob_from_standard
-from rsd.ensemble import EnsembleMLP
+from rsd.ensemble import EnsembleMLP, EnsembleSpectralLinear
 from rsd.methods.base import Method
-from rsd.nets import LOG_STD_MAX, LOG_STD_MIN, MLP, Encoder
+from rsd.nets import MLP, Encoder, SpectralLinear, gaussian_head, squashed_sample
 from rsd.optim import Scalar, adam, named_metrics
 from rsd.sac import SAC
 
@@ -81,7 +80,7 @@ def _member_view(stacked: Tensor, i: int, kind: str) -> Tensor:
         return stacked[i].T
     if kind in ("bias", "column"):  # [n, 1, out] ↔ [out]; a scalar per member as a column [n, 1] ↔ []
         return stacked[i, 0]
-    return stacked[i]  # a scalar per member: [n] ↔ []
+    return stacked[i]  # a scalar per member: [n] ↔ []; a vector per member ("row"): [n, d] ↔ [d]
 
 
 class StackedParameters:
@@ -100,6 +99,11 @@ class StackedParameters:
             linears = [(list(m.hidden) + [m.output])[k] for m in members]
             self.pairs.append((layer.weight, [lin.weight for lin in linears], "weight"))
             self.pairs.append((layer.bias, [lin.bias for lin in linears], "bias"))
+            if isinstance(layer, EnsembleSpectralLinear):  # the power iteration's state travels with the weights
+                spectral = [lin for lin in linears if isinstance(lin, SpectralLinear)]
+                layer.power_iterations = spectral[0].power_iterations
+                self.pairs.append((layer._u, [lin._u for lin in spectral], "row"))
+                self.pairs.append((layer._v, [lin._v for lin in spectral], "row"))
 
     def scalar(self, stacked: Tensor, members: Sequence[Tensor], kind: str = "scalar") -> None:
         """A scalar per member: ``stacked`` is ``[n]`` (kind "scalar") or ``[n, 1]`` (kind "column")."""
@@ -188,8 +192,8 @@ def _stack_like(members: Sequence[MLP], activation: Callable[[Tensor], Tensor]) 
     first = members[0]
     sizes = [first.hidden[0].in_features, *(h.out_features for h in first.hidden), first.output.out_features]
     with torch.random.fork_rng(devices=[]):  # building must not draw from any seed's stream
-        net = EnsembleMLP(len(members), sizes, activation)
-    return net.to(first.output.weight.device)
+        net = EnsembleMLP(len(members), sizes, activation, spectral_norm=first.spectral_norm)
+    return net.to(first.output.weight.device).train(first.training)
 
 
 def _lr(opt: torch.optim.Optimizer) -> float:
@@ -215,15 +219,13 @@ class _StackedPolicy(nn.Module):
         self.streams: Sequence[SeedStream] = ()
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        mean, log_std = self.net(x).split(self.action_dim, dim=-1)
-        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return gaussian_head(self.net(x), self.action_dim)
 
     def sample(self, x: Tensor) -> tuple[Tensor, Tensor]:
         mean, log_std = self(x)
         shape = mean.shape[1:]
         noise = torch.stack([torch.randn(shape, generator=s.noise, device=mean.device) for s in self.streams])
-        action = torch.tanh(mean + noise * torch.exp(log_std))
-        return action, tanh_log_prob_from_standard(noise, log_std, action)
+        return squashed_sample(mean, log_std, noise)
 
 
 class _StackedTwinQ(nn.Module):
@@ -347,9 +349,10 @@ class StackedMethod:
         # reads, its parameter lists and optimisers over the stacked parameters.
         view = copy.copy(first)
         view.modules = stacked
+        module_names = {id(module): name for name, module in first.modules.items()}
         for attr, value in vars(first).items():
-            if any(value is module for module in first.modules.values()):
-                setattr(view, attr, stacked[next(k for k, mod in first.modules.items() if mod is value)])
+            if id(value) in module_names:
+                setattr(view, attr, stacked[module_names[id(value)]])
             elif isinstance(value, list) and value and all(id(p) in pairs for p in value):
                 setattr(view, attr, [pairs[id(p)] for p in value])
         view.optimizers = {}
@@ -364,8 +367,8 @@ class StackedMethod:
     @staticmethod
     def supports(cfg: TrainConfig, method: Method) -> bool:
         plain = cfg.obs_type == "state" and cfg.precision == "fp32"
-        modules = all(isinstance(m, Scalar) or (isinstance(m, Encoder) and m.front is None and not
-                                                  m.mean_net.spectral_norm) for m in method.modules.values())
+        modules = all(isinstance(m, Scalar) or (isinstance(m, Encoder) and m.front is None)
+                      for m in method.modules.values())
         return plain and bool(method.stackable) and modules
 
     def step(self, b: Batch) -> tuple[dict[str, Tensor], Tensor]:

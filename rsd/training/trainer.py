@@ -160,7 +160,7 @@ class Trainer:
         self.evaluated_now = False  # whether the epoch just ended was evaluated
         #: the seeds whose gradient steps were stacked with this run's in its last epoch (seeds trained together)
         self.trained_with: list[int] | None = None
-        self._alone: SeedGroup | None = None  # run_epoch's group of one
+        self._alone: SeedGroup | None = None  # see alone()
 
     # ---------------------------------------------------------------- one epoch, in parts (SeedGroup runs them)
     def collect_epoch(self, times: PartTimes) -> dict[str, float]:
@@ -240,21 +240,28 @@ class Trainer:
         """One epoch's collection and gradient steps as the loop takes them, without its end (no evaluation, row
         or checkpoint): its row. For benchmarks and tests that time or inspect single epochs; TrainingDiverged
         when a loss turns non-finite."""
-        if self._alone is None:
-            self._alone = SeedGroup([self], [SeedStream(self.device)])
-        rows = self._alone.train_epoch((0,))
-        if self._alone.failed:
-            raise self._alone.failed.pop(0)
+        group = self.alone()
+        rows = group.train_epoch((0,))
+        if group.failed:
+            raise group.failed[0]
         return rows[0]
 
     def run(self, n_epochs: int, callbacks: Sequence[Callable[[EpochEnd], bool | None]] = ()) -> None:
         """Train until epoch ``n_epochs``, as a group of one (:class:`SeedGroup`, the loop every run takes); after
         each epoch the ``callbacks`` (rsd.training.callbacks), any of which may stop the run early, checkpointed.
         TrainingDiverged when a loss turns non-finite (the last good checkpoint is kept)."""
-        group = SeedGroup([self], [SeedStream(self.device)])
+        group = self.alone()
         group.run(n_epochs, callbacks=callbacks)
         if group.failed:
             raise group.failed[0]
+
+    def alone(self) -> SeedGroup:
+        """This run as a group of one, the same group for every :meth:`run` and :meth:`run_epoch` call: its random
+        stream (which starts from torch's global one) goes on from one call to the next, so that training in two
+        calls draws what one call would."""
+        if self._alone is None:
+            self._alone = SeedGroup([self], [SeedStream(self.device)])
+        return self._alone
 
     def ask_callbacks(self, callbacks: Sequence[Callable[[EpochEnd], bool | None]], row: dict[str, float],
                       n_epochs: int, checkpointed: bool) -> bool:
@@ -344,23 +351,23 @@ class SeedGroup:
                     stacked = stack_batches(batches) if phi is not None or sac is not None else None
                 per_seed: list[dict[str, Any]] = [{} for _ in members]
                 tensors: dict[str, Tensor] = {}
-                rewards: Tensor | list[Tensor]
+                rewards: Tensor  # [n, B]: each seed's rewards under its updated representation
                 with times.part("representation"):
                     if phi is not None:
                         assert stacked is not None
-                        m, rewards = phi.step(stacked)  # [n, B]
+                        m, rewards = phi.step(stacked)
                         tensors |= m
                     else:
-                        rewards = []  # one [B] a seed
+                        own_rewards = []
                         for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
                             with s.active():
                                 per_seed[k] |= t.method.update_representation(batch)
-                                rewards.append(t.method.rewards(batch))
+                                own_rewards.append(t.method.rewards(batch))
+                        rewards = torch.stack(own_rewards)
                 with times.part("sac"):
                     if sac is not None:
                         assert stacked is not None
-                        rows = rewards if isinstance(rewards, Tensor) else torch.stack(rewards)
-                        tensors |= sac.step(stacked, rows, streams)
+                        tensors |= sac.step(stacked, rewards, streams)
                     else:
                         for k, (t, s, batch) in enumerate(zip(ts, streams, batches, strict=True)):
                             with s.active():
