@@ -166,7 +166,7 @@ def test_each_seed_logs_what_its_single_run_logs(tmp_path, method):
                 assert np.isfinite(np.asarray(cb[name][2:], float)).all(), name
 
 
-def test_the_cpu_preset_stacks_every_method_but_dads(tmp_path):
+def test_the_cpu_preset_stacks_every_method(tmp_path):
     from rsd.agent import build_agent
     from rsd.config import make_config, resolve
 
@@ -175,7 +175,7 @@ def test_the_cpu_preset_stacks_every_method_but_dads(tmp_path):
         cfg = resolve(make_config("cpu", method, "pointmaze-large", hidden_dim=32))
         m, _, _ = build_agent(cfg, 4, 2, "cpu")
         stacked[method] = StackedMethod.supports(cfg, m)
-    assert stacked == {"rsd": True, "metra": True, "lsd": True, "diayn": True, "dads": False}
+    assert stacked == {"rsd": True, "metra": True, "lsd": True, "diayn": True, "dads": True}
     discrete = resolve(make_config("cpu", "diayn", "pointmaze-large", hidden_dim=32, skill_type="discrete"))
     assert StackedMethod.supports(discrete, build_agent(discrete, 4, 2, "cpu")[0])
     assert StackedSAC.supports(resolve(make_config("cpu", "lsd", "pointmaze-large")))
@@ -213,9 +213,10 @@ def test_a_seeds_training_does_not_depend_on_which_seeds_are_beside_it(tmp_path)
         assert ca[name] == cb[name], name
 
 
-@pytest.mark.parametrize("method", ["rsd", "diayn"])  # stacked, and per seed inside the group
-def test_a_group_resumed_after_a_checkpoint_continues_exactly(tmp_path, method):
-    cfg = tiny_config(tmp_path, method, epochs=6, checkpoint_every=3)
+# stacked (RSD; DADS, whose rewards draw from each seed's stream), and seed after seed inside the group (bf16)
+@pytest.mark.parametrize("method,precision", [("rsd", "fp32"), ("dads", "fp32"), ("diayn", "bf16")])
+def test_a_group_resumed_after_a_checkpoint_continues_exactly(tmp_path, method, precision):
+    cfg = tiny_config(tmp_path, method, epochs=6, checkpoint_every=3, precision=precision)
     whole = train_seeds(_seeds(cfg, (0, 1), tmp_path / "whole"), report=lambda line: None)
     short = dataclasses.replace(cfg, total_env_steps=cfg.total_env_steps // 2)
     first = train_seeds(_seeds(short, (0, 1), tmp_path / "parts"), report=lambda line: None)
@@ -245,9 +246,15 @@ def test_a_diverging_seed_stops_alone(tmp_path, monkeypatch):
     cfg = tiny_config(tmp_path, "lsd", epochs=5, checkpoint_every=2, grad_steps_per_epoch=2)
     real = METRA.rewards
 
-    def rewards(self, batch):  # LSD's φ runs per seed: poison seed 1's rewards
+    def rewards(self, batch):  # poison seed 1's rewards: row 1 of the stacked ones, or its own run's
         r = real(self, batch)
-        return r * torch.nan if self.cfg.seed == 1 and self.poisoned() else r
+        if not self.poisoned():
+            return r
+        if r.ndim == 2:  # the seeds stacked, in the order (0, 1, 2)
+            r = r.clone()
+            r[1] = torch.nan
+            return r
+        return r * torch.nan if self.cfg.seed == 1 else r
 
     calls = {}
 

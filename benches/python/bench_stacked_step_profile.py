@@ -53,7 +53,7 @@ def stacked_step(method: str, n: int, hidden: int, batch: int):
     b = stack_batches(batches)
 
     def step() -> None:
-        m, rewards = phi.step(b)
+        m, rewards = phi.step(b, streams)
         m |= sac.step(b, rewards, streams)
         torch.stack([v.detach().float() for v in m.values()]).tolist()  # the per-step metrics transfer
 

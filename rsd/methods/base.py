@@ -105,6 +105,11 @@ class Method(abc.ABC):
         raise NotImplementedError(f"{type(self).__name__} defines neither representation_step nor "
                                   "update_representation")
 
+    def standard_normal(self, shape: tuple[int, ...]) -> Tensor:
+        """Standard-normal draws on the method's device from torch's stream (stacked seeds: each seed's row from its
+        own stream), for a method whose reward or step is random (DADS's alternative skills)."""
+        return torch.randn(shape, device=self.device)
+
     def _gradient_step(self, optimizer: torch.optim.Optimizer, loss: Tensor, params: list[Tensor]) -> None:
         """zero_grad → backward → clip at ``grad_clip`` → step (stacked seeds: per seed)."""
         gradient_step(optimizer, loss, params, self.grad_clip)

@@ -20,7 +20,7 @@ from rsd.config import resolved
 from rsd.dists import unit_normal_log_prob
 from rsd.methods.base import Method, gaussian_skills
 from rsd.nets import MLP, Encoder
-from rsd.optim import adam, finalize_metrics, gradient_step
+from rsd.optim import adam
 
 BATCHNORM_MOMENTUM = 0.01
 LOG_RATIO_CLIP = 50.0
@@ -29,16 +29,18 @@ ALT_CHUNK_ROWS = 32768
 
 
 def dads_reward(log_q: Tensor, alt_log_q: Tensor) -> Tensor:
-    """log(L+1) − log(1 + Σ_l exp(clip(log q(Δ|s,z_l) − log q(Δ|s,z), −50, 50))); ``alt_log_q`` [L, B] → [B]."""
-    n_alt = alt_log_q.shape[0]
-    ratio = torch.clamp(alt_log_q - log_q.unsqueeze(0), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
-    return math.log(n_alt + 1) - torch.log(1.0 + torch.exp(ratio).sum(dim=0))
+    """log(L+1) − log(1 + Σ_l exp(clip(log q(Δ|s,z_l) − log q(Δ|s,z), −50, 50))); ``alt_log_q`` [L, B] → [B]
+    (seeds stacked: [n, L, B] → [n, B])."""
+    n_alt = alt_log_q.shape[-2]
+    ratio = torch.clamp(alt_log_q - log_q.unsqueeze(-2), -LOG_RATIO_CLIP, LOG_RATIO_CLIP)
+    return math.log(n_alt + 1) - torch.log(1.0 + torch.exp(ratio).sum(dim=-2))
 
 
 def masked_mean(values: Tensor, dones: Tensor) -> Tensor:
-    """Mean over the non-terminal transitions (``Σ v·(1−d) / (Σ(1−d) + 1e-12)``, as the authors)."""
+    """Mean over the non-terminal transitions of the last axis (``Σ v·(1−d) / (Σ(1−d) + 1e-12)``, as the
+    authors)."""
     mask = 1.0 - dones
-    return (values * mask).sum() / (mask.sum() + 1e-12)
+    return (values * mask).sum(-1) / (mask.sum(-1) + 1e-12)
 
 
 class DADS(Method):
@@ -85,7 +87,10 @@ class DADS(Method):
     def _normalise(self, batch: Batch) -> tuple[Tensor, Tensor]:
         return self.input_norm(batch.obs), self.target_norm(batch.next_obs - batch.obs)
 
-    def update_representation(self, batch: Batch) -> dict[str, float]:
+    #: Every step below works over the last two axes (rows, features), so it runs on seeds stacked as well.
+    stackable = True
+
+    def representation_step(self, batch: Batch) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         self.input_norm.train()
         self.target_norm.train()
         try:
@@ -95,27 +100,29 @@ class DADS(Method):
             self.input_norm.eval()
             self.target_norm.eval()
         loss = -masked_mean(log_q, batch.dones)
-        gradient_step(self.optimizers["skill_dynamics"], loss, self.sd_params, self.grad_clip)
-        return finalize_metrics({"skill_dynamics": loss}, {"sd_log_q": log_q.detach().mean()})
+        self._gradient_step(self.optimizers["skill_dynamics"], loss, self.sd_params)
+        return {"skill_dynamics": loss}, {"sd_log_q": log_q.detach().mean(-1)}
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> Tensor:
         obs_normed, target = self._normalise(batch)
         log_q = unit_normal_log_prob(target, self._predict(obs_normed, batch.skills))
-        n = batch.size
+        n = obs_normed.shape[-2]
+        lead = obs_normed.shape[:-2]  # () for a single run, (seeds,) stacked
         # Row l·B + b pairs transition b with alternative skill l (the authors' layout).
-        alt_skills = torch.randn(self.n_alt * n, self.skill_dim, device=self.device)
-        obs_rep = obs_normed.repeat(self.n_alt, 1)
-        target_rep = target.repeat(self.n_alt, 1)
+        alt_skills = self.standard_normal((*lead, self.n_alt * n, self.skill_dim))
+        obs_rep = obs_normed.repeat(*([1] * len(lead)), self.n_alt, 1)
+        target_rep = target.repeat(*([1] * len(lead)), self.n_alt, 1)
         alt_log_q = torch.cat(
             [
                 unit_normal_log_prob(
-                    target_rep[i : i + ALT_CHUNK_ROWS],
-                    self._predict(obs_rep[i : i + ALT_CHUNK_ROWS], alt_skills[i : i + ALT_CHUNK_ROWS]),
+                    target_rep[..., i : i + ALT_CHUNK_ROWS, :],
+                    self._predict(obs_rep[..., i : i + ALT_CHUNK_ROWS, :], alt_skills[..., i : i + ALT_CHUNK_ROWS, :]),
                 )
                 for i in range(0, self.n_alt * n, ALT_CHUNK_ROWS)
-            ]
-        ).view(self.n_alt, n)
+            ],
+            dim=-1,
+        ).unflatten(-1, (self.n_alt, n))
         return dads_reward(log_q, alt_log_q)
 
     @torch.no_grad()

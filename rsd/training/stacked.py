@@ -320,17 +320,69 @@ class _StackedScalar(nn.Module):
         return self.log.exp()[:, None]
 
 
+class _StackedBatchNorm(nn.Module):
+    """The members' ``nn.BatchNorm1d`` as one over a seed axis: input ``[n, B, d]``, each seed normalised by its own
+    batch statistics (training mode) or running ones (eval mode), its running statistics updated as
+    ``nn.BatchNorm1d`` updates them (momentum; the unbiased batch variance)."""
+
+    running_mean: Tensor
+    running_var: Tensor
+    num_batches_tracked: Tensor
+
+    def __init__(self, members: Sequence[nn.BatchNorm1d], params: StackedParameters) -> None:
+        super().__init__()
+        first = members[0]
+        n, d, device = len(members), first.num_features, first.running_mean.device  # type: ignore[union-attr]
+        if first.momentum is None or not first.track_running_stats:
+            raise ValueError("a stacked BatchNorm1d needs a momentum and running statistics")
+        self.momentum, self.eps = float(first.momentum), float(first.eps)
+        self.register_buffer("running_mean", torch.zeros(n, d, device=device))
+        self.register_buffer("running_var", torch.ones(n, d, device=device))
+        self.register_buffer("num_batches_tracked", torch.zeros(n, dtype=torch.long, device=device))
+        for buffer in ("running_mean", "running_var"):
+            params.scalar(getattr(self, buffer), [getattr(m, buffer) for m in members], kind="row")
+        params.scalar(self.num_batches_tracked, [m.num_batches_tracked for m in members])
+        self.weight: nn.Parameter | None = None
+        self.bias: nn.Parameter | None = None
+        if first.affine:
+            self.weight = nn.Parameter(torch.ones(n, d, device=device), requires_grad=first.weight.requires_grad)
+            self.bias = nn.Parameter(torch.zeros(n, d, device=device), requires_grad=first.bias.requires_grad)
+            params.scalar(self.weight, [m.weight for m in members], kind="row")
+            params.scalar(self.bias, [m.bias for m in members], kind="row")
+        self.train(first.training)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.training:
+            mean, var = x.mean(dim=1), x.var(dim=1, unbiased=False)
+            with torch.no_grad():
+                rows = x.shape[1]
+                self.running_mean.mul_(1 - self.momentum).add_(mean, alpha=self.momentum)
+                self.running_var.mul_(1 - self.momentum).add_(var * (rows / (rows - 1)), alpha=self.momentum)
+                self.num_batches_tracked.add_(1)
+        else:
+            mean, var = self.running_mean, self.running_var
+        y = (x - mean[:, None]) / torch.sqrt(var[:, None] + self.eps)
+        if self.weight is not None and self.bias is not None:
+            y = y * self.weight[:, None] + self.bias[:, None]
+        return y
+
+
 class StackedMethod:
     """The members' method as one object of the same class whose modules carry a seed axis: the method's own
     :meth:`representation_step` and :meth:`rewards` run on it (each gradient step's loss summed over the seeds,
-    its gradients clipped per seed). For a method whose ``stackable`` says those are written for a seed axis and
-    whose modules are state-observation encoders and scalars."""
+    its gradients clipped per seed, each seed's random draws from its own stream). For a method whose
+    ``stackable`` says those are written for a seed axis and whose modules are state-observation encoders, MLPs,
+    batch norms and scalars."""
+
+    #: the module types a stacked method may hold (see :meth:`supports`)
+    MODULES = (Encoder, MLP, nn.BatchNorm1d, Scalar)
 
     def __init__(self, methods: Sequence[Method]) -> None:
         first = methods[0]
         n = len(methods)
         self.methods = list(methods)
         self.params = StackedParameters()
+        self.streams: Sequence[SeedStream] = ()
         stacked: dict[str, nn.Module] = {}
         pairs: dict[int, Tensor] = {}  # member 0's parameter → its stacked parameter
         for name, module in first.modules.items():
@@ -340,6 +392,12 @@ class StackedMethod:
                 out: nn.Module = _StackedEncoder(_stack_like(means, RELU), _stack_like(stds, RELU))
                 self.params.mlp(out.mean_net, means)
                 self.params.mlp(out.std_net, stds)
+            elif isinstance(module, MLP):
+                mlps = [m for m in members if isinstance(m, MLP)]
+                out = _stack_like(mlps, module.activation)
+                self.params.mlp(out, mlps)
+            elif isinstance(module, nn.BatchNorm1d):
+                out = _StackedBatchNorm([m for m in members if isinstance(m, nn.BatchNorm1d)], self.params)
             else:  # a Scalar (StackedMethod.supports)
                 out = _StackedScalar(n, first.device)
                 self.params.scalar(out.log, [s.log for s in members])
@@ -362,17 +420,24 @@ class StackedMethod:
             self.params.optimiser(view.optimizers[key], [m.optimizers[key] for m in methods])
         clip = first.grad_clip
         view._gradient_step = lambda opt, loss, params: _step(opt, loss.sum(), params, clip)  # type: ignore[method-assign]
+        view.standard_normal = self._standard_normal  # type: ignore[method-assign]
         self.view = view
+
+    def _standard_normal(self, shape: tuple[int, ...]) -> Tensor:
+        """``[n, ...]`` draws, seed i's row from seed i's own stream (what its single run draws)."""
+        device = self.methods[0].device
+        return torch.stack([torch.randn(shape[1:], generator=s.noise, device=device) for s in self.streams])
 
     @staticmethod
     def supports(cfg: TrainConfig, method: Method) -> bool:
         plain = cfg.obs_type == "state" and cfg.precision == "fp32"
-        modules = all(isinstance(m, Scalar) or (isinstance(m, Encoder) and m.front is None)
+        modules = all(isinstance(m, StackedMethod.MODULES) and getattr(m, "front", None) is None
                       for m in method.modules.values())
         return plain and bool(method.stackable) and modules
 
-    def step(self, b: Batch) -> tuple[dict[str, Tensor], Tensor]:
+    def step(self, b: Batch, streams: Sequence[SeedStream]) -> tuple[dict[str, Tensor], Tensor]:
         """(metrics, each [n], as the method names them; rewards [n, B] with the updated representation)."""
+        self.streams = streams
         parts = self.view.representation_step(b)
         rewards = self.view.rewards(b)
         n = len(self.methods)

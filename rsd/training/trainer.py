@@ -355,7 +355,7 @@ class SeedGroup:
                 with times.part("representation"):
                     if phi is not None:
                         assert stacked is not None
-                        m, rewards = phi.step(stacked)
+                        m, rewards = phi.step(stacked, streams)
                         tensors |= m
                     else:
                         own_rewards = []

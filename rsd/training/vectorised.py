@@ -8,11 +8,10 @@ of one: what the seeds share is the gradient phase of each epoch, where their ne
 code runs once for all of them. This module checks that a group's seeds may train together, picks the epoch a
 group resumes from, and runs it (:func:`train_seeds`, :func:`train_group`).
 
-Stacked: SAC (every method) and the representation step of every method whose ``stackable`` says its step is
-written for a seed axis: RSD and METRA with continuous or discrete skills, DIAYN with continuous skills, and a
-registered method that declares it (docs/library.md), on state observations in fp32. Everything else — LSD's
-spectral-norm φ, DIAYN's discrete discriminator, DADS's skill dynamics, pixel observations, precision bf16 —
-runs its representation step seed after seed inside the same process, with the same result as single runs.
+Stacked: SAC and the representation step of every method whose ``stackable`` says its step is written for a
+seed axis: every built-in method (RSD, METRA, LSD, DIAYN, DADS; continuous or discrete skills) and a registered
+method that declares it (docs/library.md), on state observations in fp32. Pixel observations and precision bf16
+run their steps seed after seed inside the same process, with the same result as single runs.
 docs/sweeps.md has the measurements.
 """
 
