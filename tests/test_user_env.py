@@ -25,6 +25,7 @@ from rsd.envs import EnvError, make_env, register
 from rsd.envs.registry import unregister
 from rsd.envs.collect import Collector
 from tests._tiny_train import tiny_config
+from tests._user_code import install_user_module
 from tests.test_train_resume import comparable
 
 PLANE = '''
@@ -73,12 +74,7 @@ SMALL = ["trajectories_per_epoch=4", "grad_steps_per_epoch=2", "min_buffer_size=
 @pytest.fixture
 def user_module(tmp_path, monkeypatch):
     """``plane_envs.py`` in a folder of its own, importable here and in subprocesses (PYTHONPATH)."""
-    folder = tmp_path / "userpkg"
-    folder.mkdir()
-    (folder / "plane_envs.py").write_text(PLANE)
-    monkeypatch.syspath_prepend(str(folder))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(folder), os.environ.get("PYTHONPATH", "")]))
-    yield folder
+    yield install_user_module(tmp_path, monkeypatch, "userpkg", "plane_envs", PLANE, subprocesses=True)
     unregister("plane")
     unregister("plane_envs:make_plane")
     sys.modules.pop("plane_envs", None)

@@ -10,6 +10,7 @@ import textwrap
 
 import pytest
 from _tiny_train import tiny_config
+from _user_code import install_user_module
 
 from rsd import methods
 from rsd.config import ConfigError, validate
@@ -65,10 +66,7 @@ TOY = textwrap.dedent('''
 
 @pytest.fixture
 def toy(tmp_path, monkeypatch):
-    folder = tmp_path / "user_code"
-    folder.mkdir()
-    (folder / "toy_method.py").write_text(TOY)
-    monkeypatch.syspath_prepend(str(folder))
+    install_user_module(tmp_path, monkeypatch, "user_code", "toy_method", TOY)
     yield "toy_method"
     methods._REGISTERED.pop("toy", None)  # as a fresh process would start: neither registered nor imported
     sys.modules.pop("toy_method", None)
