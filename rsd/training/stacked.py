@@ -431,9 +431,12 @@ class StackedMethod:
     @staticmethod
     def supports(cfg: TrainConfig, method: Method) -> bool:
         plain = cfg.obs_type == "state" and cfg.precision == "fp32"
-        modules = all(isinstance(m, StackedMethod.MODULES) and getattr(m, "front", None) is None
-                      for m in method.modules.values())
-        return plain and bool(method.stackable) and modules
+        def stacks(m: nn.Module) -> bool:
+            if isinstance(m, nn.BatchNorm1d):  # the stacked one keeps running statistics with a momentum
+                return m.momentum is not None and m.track_running_stats
+            return isinstance(m, StackedMethod.MODULES) and getattr(m, "front", None) is None
+
+        return plain and bool(method.stackable) and all(stacks(m) for m in method.modules.values())
 
     def step(self, b: Batch, streams: Sequence[SeedStream]) -> tuple[dict[str, Tensor], Tensor]:
         """(metrics, each [n], as the method names them; rewards [n, B] with the updated representation)."""
