@@ -42,7 +42,11 @@ class EnsembleLinear(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 3 or x.shape[0] != self.n:
             raise ValueError(f"input must have shape [n={self.n}, batch, features]; got {tuple(x.shape)}")
-        return torch.baddbmm(self.bias, x, self.weight)
+        return torch.baddbmm(self.bias, x, self.effective_weight())
+
+    def effective_weight(self) -> Tensor:
+        """The ``[n, in, out]`` weight the product uses (a subclass may normalise it)."""
+        return self.weight
 
     @classmethod
     def from_linears(cls, layers: Sequence[nn.Linear]) -> EnsembleLinear:
@@ -70,13 +74,11 @@ class EnsembleSpectralLinear(EnsembleLinear):
         self.register_buffer("_u", torch.nn.functional.normalize(torch.randn(n, out_features), dim=-1, eps=eps))
         self.register_buffer("_v", torch.nn.functional.normalize(torch.randn(n, in_features), dim=-1, eps=eps))
 
-    def forward(self, x: Tensor) -> Tensor:
-        if x.ndim != 3 or x.shape[0] != self.n:
-            raise ValueError(f"input must have shape [n={self.n}, batch, features]; got {tuple(x.shape)}")
+    def effective_weight(self) -> Tensor:
         # weight is [n, in, out]: member i's nn.Linear weight [out, in] is weight[i].T
         sigma = spectral_sigma(self.weight.mT, self._u, self._v, self.power_iterations, self.eps,
                                update=self.training)
-        return torch.baddbmm(self.bias, x, self.weight / sigma)
+        return self.weight / sigma
 
     @classmethod
     def from_linears(cls, layers: Sequence[nn.Linear]) -> EnsembleLinear:

@@ -126,7 +126,7 @@ def spectral_sigma(weight: Tensor, u: Tensor, v: Tensor, iterations: int, eps: f
 
     With ``update`` (a forward in training mode) the buffers ``u`` and ``v`` first take ``iterations`` power
     iterations (v, then u), in place and without gradient. Runs in fp32 outside autocast. One definition for a
-    single layer (:class:`SpectralLinear`) and for seeds stacked (:class:`rsd.ensemble.EnsembleLinear`).
+    single layer (:class:`SpectralLinear`) and for seeds stacked (:class:`rsd.ensemble.EnsembleSpectralLinear`).
     """
     with torch.autocast(device_type=weight.device.type, enabled=False):
         if update:

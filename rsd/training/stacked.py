@@ -101,9 +101,17 @@ class StackedParameters:
             self.pairs.append((layer.bias, [lin.bias for lin in linears], "bias"))
             if isinstance(layer, EnsembleSpectralLinear):  # the power iteration's state travels with the weights
                 spectral = [lin for lin in linears if isinstance(lin, SpectralLinear)]
-                layer.power_iterations = spectral[0].power_iterations
                 self.pairs.append((layer._u, [lin._u for lin in spectral], "row"))
                 self.pairs.append((layer._v, [lin._v for lin in spectral], "row"))
+
+    def batch_norm(self, stacked: _StackedBatchNorm, members: Sequence[nn.BatchNorm1d]) -> None:
+        """The running statistics and the batch count travel with the affine weights (rows of ``[n, d]``)."""
+        for buffer in ("running_mean", "running_var"):
+            self.scalar(getattr(stacked, buffer), [getattr(m, buffer) for m in members], kind="row")
+        self.scalar(stacked.num_batches_tracked, [m.num_batches_tracked for m in members])
+        if stacked.weight is not None and stacked.bias is not None:
+            self.scalar(stacked.weight, [m.weight for m in members], kind="row")
+            self.scalar(stacked.bias, [m.bias for m in members], kind="row")
 
     def scalar(self, stacked: Tensor, members: Sequence[Tensor], kind: str = "scalar") -> None:
         """A scalar per member: ``stacked`` is ``[n]`` (kind "scalar") or ``[n, 1]`` (kind "column")."""
@@ -193,6 +201,11 @@ def _stack_like(members: Sequence[MLP], activation: Callable[[Tensor], Tensor]) 
     sizes = [first.hidden[0].in_features, *(h.out_features for h in first.hidden), first.output.out_features]
     with torch.random.fork_rng(devices=[]):  # building must not draw from any seed's stream
         net = EnsembleMLP(len(members), sizes, activation, spectral_norm=first.spectral_norm)
+    for k, layer in enumerate(net.layers):  # the members' power-iteration settings (LSD sets its own count)
+        if isinstance(layer, EnsembleSpectralLinear):
+            linear = (list(first.hidden) + [first.output])[k]
+            assert isinstance(linear, SpectralLinear)
+            layer.power_iterations, layer.eps = linear.power_iterations, linear.eps
     return net.to(first.output.weight.device).train(first.training)
 
 
@@ -329,7 +342,7 @@ class _StackedBatchNorm(nn.Module):
     running_var: Tensor
     num_batches_tracked: Tensor
 
-    def __init__(self, members: Sequence[nn.BatchNorm1d], params: StackedParameters) -> None:
+    def __init__(self, members: Sequence[nn.BatchNorm1d]) -> None:
         super().__init__()
         first = members[0]
         n, d, device = len(members), first.num_features, first.running_mean.device  # type: ignore[union-attr]
@@ -339,16 +352,11 @@ class _StackedBatchNorm(nn.Module):
         self.register_buffer("running_mean", torch.zeros(n, d, device=device))
         self.register_buffer("running_var", torch.ones(n, d, device=device))
         self.register_buffer("num_batches_tracked", torch.zeros(n, dtype=torch.long, device=device))
-        for buffer in ("running_mean", "running_var"):
-            params.scalar(getattr(self, buffer), [getattr(m, buffer) for m in members], kind="row")
-        params.scalar(self.num_batches_tracked, [m.num_batches_tracked for m in members])
         self.weight: nn.Parameter | None = None
         self.bias: nn.Parameter | None = None
         if first.affine:
             self.weight = nn.Parameter(torch.ones(n, d, device=device), requires_grad=first.weight.requires_grad)
             self.bias = nn.Parameter(torch.zeros(n, d, device=device), requires_grad=first.bias.requires_grad)
-            params.scalar(self.weight, [m.weight for m in members], kind="row")
-            params.scalar(self.bias, [m.bias for m in members], kind="row")
         self.train(first.training)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -397,7 +405,9 @@ class StackedMethod:
                 out = _stack_like(mlps, module.activation)
                 self.params.mlp(out, mlps)
             elif isinstance(module, nn.BatchNorm1d):
-                out = _StackedBatchNorm([m for m in members if isinstance(m, nn.BatchNorm1d)], self.params)
+                norms = [m for m in members if isinstance(m, nn.BatchNorm1d)]
+                out = _StackedBatchNorm(norms)
+                self.params.batch_norm(out, norms)
             else:  # a Scalar (StackedMethod.supports)
                 out = _StackedScalar(n, first.device)
                 self.params.scalar(out.log, [s.log for s in members])
