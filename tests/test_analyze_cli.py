@@ -111,13 +111,31 @@ def test_zero_shot_and_eval_cover_tables_with_eval_parquet(tmp_path, capsys):
     code, out, err = analyze(capsys, tmp_path, "--table", "zero-shot,eval-cover")
     assert "Zero-shot goal reaching" in out and "CoverCoords from eval.parquet" in out
     zero_shot = out.split("Zero-shot goal reaching")[1].splitlines()
-    assert zero_shot[1].split() == ["env", "method", "protocol", "success_rule", "FD", "AR", "n", "goals",
-                                    "evaluated", "at"]
-    assert zero_shot[3].split() == ["pointmaze-large", "rsd", "rsd", "early-stop", "2.50", "±", "0.71",
-                                    "0.750", "±", "0.354", "2", "2", "1,000"]
+    assert zero_shot[1].split() == ["env", "method", "protocol", "success_rule", "FD", "AR", "AR", "95", "%", "CI",
+                                    "n", "goals", "evaluated", "at"]
+    row = zero_shot[3].split()
+    assert row[:10] == ["pointmaze-large", "rsd", "rsd", "early-stop", "2.50", "±", "0.71", "0.750", "±", "0.354"]
+    assert row[-3:] == ["2", "2", "1,000"]  # after AR's bootstrap interval of the mean of 0.5 and 1
     eval_cover = out.split("CoverCoords from eval.parquet")[1].splitlines()
     assert eval_cover[3].split() == ["pointmaze-large", "rsd", "authors", "1.5", "±", "0.7", "2", "1", "1,000"]
     assert "note" not in err
+
+
+def test_zero_shot_at_steps_with_the_paired_ar_table(tmp_path, capsys):
+    for method, ars in (("rsd", (True, True)), ("metra", (False, True))):
+        for seed, success in enumerate(ars):
+            protocol = "rsd" if method == "rsd" else "metra-d"
+            evals = goal_evals({(1, protocol, "early-stop"): [(1.0, success)]}, method=method, seed=seed)
+            write_run(tmp_path, method=method, seed=seed, covers={1: 3.0}, evals=evals)
+    code, out, err = analyze(capsys, tmp_path, "--at-steps", "2000", "--table", "zero-shot,paired")
+    assert code == 0
+    assert "Zero-shot goal reaching (eval.parquet) at env steps" in out
+    paired = out.split("Zero-shot AR, groups")[1].splitlines()
+    assert paired[1].split()[:5] == ["steps", "env", "success_rule", "a", "b"]
+    assert paired[3].split()[:9] == ["2,000", "pointmaze-large", "early-stop", "metra,", "metra-d", "rsd,", "rsd",
+                                     "-0.500", "[-1.000,"]
+    code, out, _ = analyze(capsys, tmp_path, "--at-steps", "2000", "--table", "zero-shot")
+    assert code == 0 and "Zero-shot AR, groups" not in out  # the paired tables only when asked for
 
 
 def test_plot_writes_a_png(runs_dir, tmp_path, capsys):

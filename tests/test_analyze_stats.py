@@ -8,6 +8,7 @@ import pytest
 from _analysis_runs import both, cover_evals, goal_evals, write_run
 
 from rsd import analysis
+from rsd.analysis.stats import bootstrap_mean_ci
 from rsd.storage.results import cover_column
 from rsd.storage.runfiles import write_parquet_checked
 
@@ -170,6 +171,50 @@ def test_zero_shot_latest_epoch_is_per_protocol(tmp_path):
     assert table.select("protocol", "fd_mean", "ar_mean", "n_seeds").rows() == [
         ("metra-d", 3.0, 0.0, 1), ("metra-f", 1.0, 1.0, 1)]
     assert table["fd_std"].to_list() == [None, None]
+
+
+def test_zero_shot_at_steps_takes_the_last_evaluation_at_or_before_n_of_runs_that_reached_n(tmp_path):
+    # Evaluations at epochs 1 and 3 (env steps 1000, 3000). Seeds 0-1 trained 4 epochs, seed 2 only 2 of 4.
+    per_seed = {0: ([(1.0, True), (1.0, False)], [(0.5, True), (0.5, True)]),  # AR 0.5 then 1
+                1: ([(2.0, False), (2.0, False)], [(1.0, True), (3.0, False)]),  # AR 0 then 0.5
+                2: ([(4.0, True), (4.0, True)], [(9.0, False), (9.0, False)])}  # AR 1 (then not reached)
+    for seed, (early, late) in per_seed.items():
+        evals = goal_evals({(1, "rsd", "early-stop"): early, (3, "rsd", "early-stop"): late}, seed=seed)
+        if seed == 2:
+            evals = evals.filter(pl.col("epoch") == 1)
+        write_run(tmp_path, seed=seed, covers={0: 1.0}, epochs=4 if seed < 2 else 2, total_epochs=4, evals=evals)
+    runs = analysis.load_runs([tmp_path])
+    table = analysis.zero_shot_table(runs, steps=[2000, 4000, 5000])
+    at_2k, at_4k = rows(table, steps=2000)[0], rows(table, steps=4000)[0]
+    assert (at_2k["ar_mean"], at_2k["n_seeds"], at_2k["eval_steps_max"]) == (pytest.approx(0.5), 3, 1000)
+    assert at_2k["fd_mean"] == pytest.approx((1 + 2 + 4) / 3)
+    assert (at_4k["ar_mean"], at_4k["n_seeds"], at_4k["eval_steps_min"]) == (pytest.approx(0.75), 2, 3000)
+    assert at_4k["ar_std"] == pytest.approx(np.std([1.0, 0.5], ddof=1))
+    interval = bootstrap_mean_ci([0.5, 0.0, 1.0])
+    assert (at_2k["ar_ci_low"], at_2k["ar_ci_high"]) == pytest.approx((interval.low, interval.high))
+    assert rows(table, steps=5000) == []  # no run trained to 5000 steps
+    latest = analysis.zero_shot_table(runs)
+    assert latest["steps"].to_list() == [None] and latest["ar_mean"][0] == pytest.approx((1 + 0.5 + 1) / 3)
+
+
+def test_paired_ar_pairs_each_group_and_protocol_within_a_success_rule(tmp_path):
+    for seed, (rsd_ar, metra_d, metra_f) in enumerate([(1.0, 0.5, 0.0), (0.5, 0.5, 0.0), (1.0, 0.0, 0.5)]):
+        def goals(ar):  # two goals per evaluation
+            return [(1.0, True), (1.0, ar == 1.0)] if ar > 0 else [(1.0, False), (1.0, False)]
+        write_run(tmp_path, method="rsd", seed=seed, covers={0: 1.0}, epochs=2, evals=goal_evals(
+            {(1, "rsd", "early-stop"): goals(rsd_ar), (1, "rsd", "final-distance"): goals(0.0)}, seed=seed))
+        write_run(tmp_path, method="metra", seed=seed, covers={0: 1.0}, epochs=2, evals=goal_evals(
+            {(1, "metra-d", "early-stop"): goals(metra_d), (1, "metra-f", "early-stop"): goals(metra_f)},
+            method="metra", seed=seed))
+    table = analysis.paired_at_steps(analysis.load_runs([tmp_path]), [2000], score="ar")
+    pairs = {(r["success_rule"], r["a"], r["b"]): r for r in table.to_dicts()}
+    assert set(pairs) == {("early-stop", "metra, metra-d", "metra, metra-f"), ("early-stop", "metra, metra-d", "rsd, rsd"),
+                          ("early-stop", "metra, metra-f", "rsd, rsd")}  # final-distance has one group: no pair
+    d = pairs[("early-stop", "metra, metra-d", "rsd, rsd")]
+    assert (d["n_pairs"], d["wins"], d["losses"]) == (3, 0, 2)
+    assert d["mean_diff"] == pytest.approx(np.mean([0.5 - 1.0, 0.0, 0.0 - 1.0]))
+    with pytest.raises(analysis.AnalysisError, match="unknown score"):
+        analysis.paired_at_steps(analysis.load_runs([tmp_path]), [2000], score="fd")
 
 
 def test_eval_cover_counts_distinct_cells_over_the_trajectories_of_an_evaluation(tmp_path):

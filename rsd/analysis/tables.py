@@ -87,9 +87,11 @@ def cover_points(runs: Runs, protocol: str = "authors") -> pl.DataFrame:
     return points.unique([RUN_KEY, "env_steps"], keep="last", maintain_order=True).sort(RUN_KEY, "env_steps")
 
 
-def _values_at(points: pl.DataFrame, grid: pl.DataFrame, runs: Runs) -> pl.DataFrame:
-    """For each (path, steps) of ``grid``: the last evaluation at or before ``steps`` (columns eval_steps,
-    cover), for runs that have trained to at least ``steps`` env steps; other grid rows are dropped."""
+def _values_at(points: pl.DataFrame, grid: pl.DataFrame, runs: Runs, values: Sequence[str] = ("cover",),
+               within: Sequence[str] = ()) -> pl.DataFrame:
+    """For each row (path, ``within``…, steps) of ``grid``: the last evaluation of ``points`` at or before ``steps``
+    (columns eval_steps and ``values``) with the same ``within`` keys, for runs that have trained to at least
+    ``steps`` env steps; other grid rows are dropped."""
     reached = runs.runs.select(RUN_KEY, "last_env_steps")
     left = (
         grid.join(reached, on=RUN_KEY)
@@ -97,11 +99,11 @@ def _values_at(points: pl.DataFrame, grid: pl.DataFrame, runs: Runs) -> pl.DataF
         .drop("last_env_steps")
         .sort("steps")
     )
-    right = points.select(RUN_KEY, pl.col("env_steps").alias("eval_steps"), "cover").sort("eval_steps")
+    right = points.select(RUN_KEY, *within, pl.col("env_steps").alias("eval_steps"), *values).sort("eval_steps")
     # Both sides are sorted on the step column globally, hence within every run (polars cannot check that).
-    joined = left.join_asof(right, left_on="steps", right_on="eval_steps", by=RUN_KEY, strategy="backward",
-                            check_sortedness=False)
-    return joined.filter(pl.col("cover").is_not_null())
+    joined = left.join_asof(right, left_on="steps", right_on="eval_steps", by=[RUN_KEY, *within],
+                            strategy="backward", check_sortedness=False)
+    return joined.filter(pl.col(values[0]).is_not_null())
 
 
 # ---------------------------------------------------------------- curves and CoverCoords tables
@@ -197,20 +199,23 @@ def _group_label(row: dict[str, Any], keys: Sequence[str]) -> str:
     return ", ".join(f"{row[k]}" for k in keys)
 
 
-#: What :func:`paired_at_steps` compares: CoverCoords, or the kitchen's tasks completed (METRA's six).
-PAIRED_SCORES: tuple[str, ...] = ("cover", "kitchen")
+#: What :func:`paired_at_steps` compares: CoverCoords, the kitchen's tasks completed (METRA's six), or
+#: zero-shot AR.
+PAIRED_SCORES: tuple[str, ...] = ("cover", "kitchen", "ar")
 
 
 def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] = ("env", "method"),
                     protocol: str = "authors", score: str = "cover") -> pl.DataFrame:
     """Every two groups of ``by`` compared seed by seed at each N env steps (CoverCoords, as in
-    :func:`cover_at_steps`, or with ``score="kitchen"`` the tasks completed, as in :func:`kitchen_tasks_table`):
-    steps, env, a, b, n_pairs, mean_diff (a − b), ci_low, ci_high, p_value, wins, losses.
+    :func:`cover_at_steps`; with ``score="kitchen"`` the tasks completed, as in :func:`kitchen_tasks_table`;
+    with ``score="ar"`` zero-shot AR, as in :func:`zero_shot_table`): steps, env, a, b, n_pairs, mean_diff
+    (a − b), ci_low, ci_high, p_value, wins, losses; for AR also success_rule.
 
     Groups are compared within one env (when env is a key); a seed counts when both groups have a run of
-    it that reached N steps (a group with two runs of one seed is refused). mean_diff's interval is the
-    95 % bootstrap of the mean difference; p_value is the exact paired sign-flip permutation test
-    (:func:`rsd.analysis.stats.paired_test`). Pairs with no common seed are left out.
+    it that reached N steps (a group with two runs of one seed is refused). For AR a group is the ``by`` keys and
+    the zero-shot protocol (so RSD's ``rsd`` pairs with METRA's ``metra-d``), compared within one success rule.
+    mean_diff's interval is the 95 % bootstrap of the mean difference; p_value is the exact paired sign-flip
+    permutation test (:func:`rsd.analysis.stats.paired_test`). Pairs with no common seed are left out.
     """
     keys = _check_by(runs, by)
     if "seed" in keys:
@@ -218,11 +223,14 @@ def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] 
     if score not in PAIRED_SCORES:
         raise AnalysisError(f"unknown score {score!r}; valid: {', '.join(PAIRED_SCORES)}")
     grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
-    grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
-    points = cover_points(runs, protocol) if score == "cover" else _kitchen_points(runs)
-    values = _values_at(points, grid, runs)
+    zero_shot = ("protocol", "success_rule") if score == "ar" else ()
+    if score == "ar":
+        values = _zero_shot_at(runs, grid_steps).rename({"ar": "cover"})
+    else:
+        grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
+        values = _values_at(cover_points(runs, protocol) if score == "cover" else _kitchen_points(runs), grid, runs)
     values = values.join(runs.runs.select(RUN_KEY, "seed", *keys), on=RUN_KEY, how="inner")
-    twice = values.group_by(["steps", *keys, "seed"]).len().filter(pl.col("len") > 1)
+    twice = values.group_by(["steps", *keys, *zero_shot, "seed"]).len().filter(pl.col("len") > 1)
     if twice.height:
         row = twice.row(0, named=True)
         raise AnalysisError(
@@ -231,8 +239,12 @@ def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] 
         )
     within = [k for k in keys if k == "env"]
     labels = [k for k in keys if k != "env"] or keys
+    if score == "ar":
+        labels, within = [*labels, "protocol"], [*within, "success_rule"]
     rows: list[dict[str, Any]] = []
-    for (n_steps, *env), part in values.group_by(["steps", *within], maintain_order=True):
+    for (n_steps, *outer), part in values.group_by(["steps", *within], maintain_order=True):
+        env = [v for k, v in zip(within, outer, strict=True) if k == "env"]
+        rule = {"success_rule": outer[-1]} if score == "ar" else {}
         groups = {}
         for group_key, members in part.group_by(labels, maintain_order=True):
             label = ", ".join(str(v) for v in group_key)
@@ -244,13 +256,14 @@ def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] 
                 if not seeds:
                     continue
                 test = paired_test([groups[a][s] for s in seeds], [groups[b][s] for s in seeds])
-                rows.append({"steps": n_steps, "env": env[0] if env else None, "a": a, "b": b, **test._asdict()})
-    schema = {"steps": pl.Int64, "env": pl.String, "a": pl.String, "b": pl.String, "n_pairs": pl.Int64,
-              "mean_diff": pl.Float64, "ci_low": pl.Float64, "ci_high": pl.Float64, "p_value": pl.Float64,
-              "wins": pl.Int64, "losses": pl.Int64}
+                rows.append({"steps": n_steps, "env": env[0] if env else None, **rule, "a": a, "b": b,
+                             **test._asdict()})
+    schema = {"steps": pl.Int64, "env": pl.String, **({"success_rule": pl.String} if score == "ar" else {}),
+              "a": pl.String, "b": pl.String, "n_pairs": pl.Int64, "mean_diff": pl.Float64, "ci_low": pl.Float64,
+              "ci_high": pl.Float64, "p_value": pl.Float64, "wins": pl.Int64, "losses": pl.Int64}
     table = pl.DataFrame(rows, schema=schema)
     return table.with_columns(pl.col("ci_low").fill_nan(None), pl.col("ci_high").fill_nan(None)).sort(
-        "steps", "env", "a", "b", nulls_last=True)
+        [c for c in ("steps", "env", "success_rule", "a", "b") if c in schema], nulls_last=True)
 
 
 def kitchen_tasks_table(runs: Runs, steps: Iterable[int | float] | None = None,
@@ -348,29 +361,61 @@ def _goal_rows(runs: Runs) -> pl.DataFrame:
     )
 
 
-def zero_shot_table(runs: Runs, by: Sequence[str] = ("env", "method")) -> pl.DataFrame:
-    """Zero-shot goal reaching (Table 1) from eval.parquet: by…, protocol, success_rule, fd_mean, fd_std,
-    ar_mean, ar_std, n_seeds, goals, eval_steps_min, eval_steps_max.
-
-    Per run the latest evaluated epoch of each (protocol, success_rule); FD = mean final_distance and
-    AR = mean success over its goals (``goals`` = the mean number of goals per run); then mean and sample
-    std (ddof=1; null for one run) over runs. Empty when no run has zero-shot rows.
-    """
-    keys = _check_by(runs, by)
+def _zero_shot_points(runs: Runs) -> pl.DataFrame:
+    """Per run, protocol, success rule and evaluated env steps: fd (mean final distance), ar (mean success), goals."""
     rows = _goal_rows(runs)
     if rows.height == 0:
-        return pl.DataFrame()
-    per_run = _latest(rows, ["protocol", "success_rule"]).group_by(
-        RUN_KEY, "protocol", "success_rule"
-    ).agg(
-        pl.col("final_distance").mean().alias("fd"), pl.col("success").mean().alias("ar"),
-        pl.len().alias("goals"), pl.col("env_steps").max().alias("eval_steps"),
-    )
+        return rows
+    return rows.group_by(RUN_KEY, "protocol", "success_rule", "env_steps").agg(
+        pl.col("final_distance").mean().alias("fd"), pl.col("success").mean().alias("ar"), pl.len().alias("goals"),
+    ).sort(RUN_KEY, "protocol", "success_rule", "env_steps")
+
+
+def _zero_shot_at(runs: Runs, grid_steps: pl.DataFrame) -> pl.DataFrame:
+    """Per run, (protocol, success_rule) it was evaluated under, and N of ``grid_steps``: the last zero-shot
+    evaluation at or before N (eval_steps, fd, ar, goals), for runs trained to at least N env steps."""
+    points = _zero_shot_points(runs)
+    schema = {RUN_KEY: pl.String, "steps": pl.Int64, "protocol": pl.String, "success_rule": pl.String,
+              "eval_steps": pl.Int64, "fd": pl.Float64, "ar": pl.Float64, "goals": pl.UInt32}
+    if points.height == 0:
+        return pl.DataFrame(schema=schema)
+    grid = points.select(RUN_KEY, "protocol", "success_rule").unique().join(grid_steps, how="cross")
+    return _values_at(points, grid, runs, values=("fd", "ar", "goals"), within=("protocol", "success_rule"))
+
+
+def zero_shot_table(runs: Runs, by: Sequence[str] = ("env", "method"),
+                    steps: Iterable[int | float] | None = None) -> pl.DataFrame:
+    """Zero-shot goal reaching (Table 1) from eval.parquet: steps, by…, protocol, success_rule, fd_mean, fd_std,
+    ar_mean, ar_std, ar_ci_low, ar_ci_high, n_seeds, goals, eval_steps_min, eval_steps_max.
+
+    Per run the latest evaluated epoch of each (protocol, success_rule) — with ``steps``, at each N the last one at
+    or before N, for runs trained to at least N (as :func:`cover_at_steps`; ``steps`` is null without) —; FD = mean
+    final_distance and AR = mean success over its goals (``goals`` = the mean number of goals per run); then mean
+    and sample std (ddof=1; null for one run) over runs, and AR's 95 % bootstrap interval of the mean (null below
+    2 runs). Empty when no run has zero-shot rows.
+    """
+    keys = _check_by(runs, by)
+    if steps is None:
+        points = _zero_shot_points(runs)
+        if points.height == 0:
+            return pl.DataFrame()
+        per_run = points.filter(pl.col("env_steps") == pl.col("env_steps").max().over(
+            RUN_KEY, "protocol", "success_rule")).rename({"env_steps": "eval_steps"}).with_columns(
+            pl.lit(None, dtype=pl.Int64).alias("steps"))
+    else:
+        grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+        per_run = _zero_shot_at(runs, grid_steps)
+        if per_run.height == 0:
+            return pl.DataFrame()
     per_run = _with_keys(per_run, runs, keys)
-    group = [*keys, "protocol", "success_rule"]
+    group = ["steps", *keys, "protocol", "success_rule"]
     extra = per_run.group_by(group).agg(pl.col("goals").mean(), *_eval_range())
-    stats = _summary(per_run, group, {"fd": "fd", "ar": "ar"}).join(extra, on=group, how="left", nulls_equal=True)
-    return stats.sort(group, nulls_last=True)
+    intervals = _mean_intervals(per_run, group, "ar").rename({"ci_low": "ar_ci_low", "ci_high": "ar_ci_high"})
+    stats = _summary(per_run, group, {"fd": "fd", "ar": "ar"}).join(intervals, on=group, how="left", nulls_equal=True)
+    stats = stats.join(extra, on=group, how="left", nulls_equal=True)
+    columns = [*group, "fd_mean", "fd_std", "ar_mean", "ar_std", "ar_ci_low", "ar_ci_high", "n_seeds", "goals",
+               "eval_steps_min", "eval_steps_max"]
+    return stats.select(columns).sort(group, nulls_last=True)
 
 
 def eval_cover_table(runs: Runs, by: Sequence[str] = ("env", "method")) -> pl.DataFrame:

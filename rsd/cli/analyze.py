@@ -54,8 +54,10 @@ tables (--table):
               rate over seeds at each --at-steps N, or at each run's last evaluation; with --at-steps also
               every two groups compared seed by seed (mean difference, interval, p); shown when runs have
               kitchen evaluations
-  zero-shot   Table 1: FD (mean final distance) and AR (mean success) per protocol and success rule,
-              from the latest evaluation in each run's eval.parquet
+  zero-shot   Table 1: FD (mean final distance) and AR (mean success, with its 95 % bootstrap interval)
+              per protocol and success rule, from the latest evaluation in each run's eval.parquet, or
+              with --at-steps the last one at or before each N; with paired and --at-steps also AR
+              compared seed by seed (each group with its protocol, e.g. rsd against metra-d)
   eval-cover  CoverCoords from eval.parquet: distinct (cell_x, cell_y) per evaluation, latest per run
   curves      the coverage curve data (what --plot draws): CoverCoords per env steps
   runs        one line per run: progress, latest CoverCoords, whether it has eval.parquet
@@ -129,7 +131,8 @@ def add_parser(sub: Any) -> None:
                    help="comma-separated grouping keys: env, method, preset, seed, run or any config field "
                         "(default env,method)")
     p.add_argument("--at-steps", dest="at_steps", type=parse_steps, nargs="+", action="extend", metavar="N",
-                   help="env steps for the cover table, e.g. 1e6 2e6 (default: the last evaluation of each run)")
+                   help="env steps for the cover, paired, kitchen and zero-shot tables, e.g. 1e6 2e6 (default: the last "
+                        "evaluation of each run)")
     p.add_argument("--protocol", choices=COVER_PROTOCOLS, default="authors",
                    help="CoverCoords protocol of the periodic evaluation (default authors)")
     p.add_argument("--align", choices=ALIGN_RULES, default="exact",
@@ -288,17 +291,39 @@ def _kitchen_paired_table(runs: Runs, args: argparse.Namespace) -> Table:
 def _zero_shot_table(runs: Runs, args: argparse.Namespace) -> Table:
     from rsd import analysis
 
-    data = analysis.zero_shot_table(runs, args.by)
+    data = analysis.zero_shot_table(runs, args.by, args.at_steps or None)
     cells = {
         "FD": lambda r: fmt_pm(r["fd_mean"], r["fd_std"], 2),
         "AR": lambda r: fmt_pm(r["ar_mean"], r["ar_std"], 3),
+        "AR 95 % CI": lambda r: fmt_interval(r["ar_ci_low"], r["ar_ci_high"], 3),
         "n": lambda r: str(r["n_seeds"]),
         "goals": lambda r: fmt_value(r["goals"]),
         "evaluated at": lambda r: fmt_range(r["eval_steps_min"], r["eval_steps_max"]),
     }
-    headers, rows, right = _shown(data, [*args.by, "protocol", "success_rule"], cells)
-    title = "Zero-shot goal reaching (eval.parquet, latest evaluation per run): FD and AR, mean ± std over seeds"
+    keys = ["steps", *args.by] if args.at_steps else list(args.by)
+    headers, rows, right = _shown(data, [*keys, "protocol", "success_rule"], cells)
+    if args.at_steps:
+        rows = _steps_first(rows, right)
+        title = "Zero-shot goal reaching (eval.parquet) at env steps: FD and AR, mean ± std over seeds"
+    else:
+        title = "Zero-shot goal reaching (eval.parquet, latest evaluation per run): FD and AR, mean ± std over seeds"
     return Table("zero-shot", title, data, headers, rows, right)
+
+
+def _zero_shot_paired_table(runs: Runs, args: argparse.Namespace) -> Table:
+    from rsd import analysis
+
+    data = analysis.paired_at_steps(runs, args.at_steps, args.by, score="ar")
+    cells = {
+        "a - b": lambda r: f"{r['mean_diff']:+.3f}",
+        "95 % CI": lambda r: fmt_interval(r["ci_low"], r["ci_high"], 3),
+        "p (paired)": lambda r: f"{r['p_value']:.3f}",
+        "seeds a > b / a < b / pairs": lambda r: f"{r['wins']} / {r['losses']} / {r['n_pairs']}",
+    }
+    headers, rows, right = _shown(data, ["steps", "env", "success_rule", "a", "b"], cells)
+    title = ("Zero-shot AR, groups (with their protocol) compared seed by seed: mean difference, bootstrap interval, "
+             "exact sign-flip test")
+    return Table("zero-shot-paired", title, data, headers, _steps_first(rows, right), right)
 
 
 def _eval_cover_table(runs: Runs, args: argparse.Namespace) -> Table:
@@ -392,6 +417,10 @@ def build_tables(runs: Runs, args: argparse.Namespace, note: Callable[[str], Non
             note(f"{EVAL_FILE} holds no {task} rows; {name} table skipped")
             continue
         tables.append(table)
+        if name == "zero-shot" and args.at_steps and "paired" in names:  # AR, the groups paired by seed
+            paired = _zero_shot_paired_table(runs, args)
+            if paired.data.height:
+                tables.append(paired)
     return tables
 
 
