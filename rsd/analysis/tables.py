@@ -176,7 +176,7 @@ def cover_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] =
     row with n_seeds 0 and null statistics, so a missing value is visible rather than absent.
     """
     keys = _check_by(runs, by)
-    grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+    grid_steps = _steps_grid(steps)
     grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
     values = _with_keys(_values_at(cover_points(runs, protocol), grid, runs), runs, keys)
     table = _with_empty_groups(_cover_summary(values, ["steps", *keys]), runs, keys, grid_steps)
@@ -222,7 +222,7 @@ def paired_at_steps(runs: Runs, steps: Iterable[int | float], by: Sequence[str] 
         raise AnalysisError("a paired comparison pairs runs by seed: leave seed out of --by")
     if score not in PAIRED_SCORES:
         raise AnalysisError(f"unknown score {score!r}; valid: {', '.join(PAIRED_SCORES)}")
-    grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+    grid_steps = _steps_grid(steps)
     zero_shot = ("protocol", "success_rule") if score == "ar" else ()
     if score == "ar":
         values = _zero_shot_at(runs, grid_steps).rename({"ar": "cover"})
@@ -288,7 +288,7 @@ def kitchen_tasks_table(runs: Runs, steps: Iterable[int | float] | None = None,
         values = points.group_by(RUN_KEY).agg(pl.all().exclude(RUN_KEY).sort_by("env_steps").last()).with_columns(
             pl.lit(None, dtype=pl.Int64).alias("steps"))
     else:
-        grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+        grid_steps = _steps_grid(steps)
         grid = runs.runs.select(RUN_KEY).join(grid_steps, how="cross")
         at = _values_at(points.select(RUN_KEY, "env_steps", "cover"), grid, runs)
         values = at.join(points.select(RUN_KEY, pl.col("env_steps").alias("eval_steps"), "all", *done),
@@ -333,6 +333,11 @@ def _kitchen_points(runs: Runs) -> pl.DataFrame:
         return pl.DataFrame(schema=schema)
     points = pl.concat([p.cast(schema) for p in parts])  # type: ignore[arg-type]
     return points.unique([RUN_KEY, "env_steps"], keep="first", maintain_order=True).sort(RUN_KEY, "env_steps")
+
+
+def _steps_grid(steps: Iterable[int | float]) -> pl.DataFrame:
+    """The distinct env-step counts asked for, sorted, as a one-column ``steps`` frame."""
+    return pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
 
 
 def _as_steps(value: int | float) -> int:
@@ -403,7 +408,7 @@ def zero_shot_table(runs: Runs, by: Sequence[str] = ("env", "method"),
             RUN_KEY, "protocol", "success_rule")).rename({"env_steps": "eval_steps"}).with_columns(
             pl.lit(None, dtype=pl.Int64).alias("steps"))
     else:
-        grid_steps = pl.DataFrame({"steps": sorted({_as_steps(s) for s in steps})}, schema={"steps": pl.Int64})
+        grid_steps = _steps_grid(steps)
         per_run = _zero_shot_at(runs, grid_steps)
         if per_run.height == 0:
             return pl.DataFrame()

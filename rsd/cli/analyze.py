@@ -233,7 +233,8 @@ def _cover_table(runs: Runs, args: argparse.Namespace) -> Table:
     return Table("cover", title, data, headers, rows, right)
 
 
-def _paired_rows(data: pl.DataFrame, digits: int) -> tuple[list[str], list[list[str]], set[int]]:
+def _paired_rows(data: pl.DataFrame, digits: int, keys: Sequence[str] = ("steps", "env", "a", "b")) -> tuple[
+        list[str], list[list[str]], set[int]]:
     """The shown columns of a :func:`rsd.analysis.paired_at_steps` table, differences to ``digits`` decimals."""
     cells = {
         "a - b": lambda r: f"{r['mean_diff']:+.{digits}f}",
@@ -241,7 +242,7 @@ def _paired_rows(data: pl.DataFrame, digits: int) -> tuple[list[str], list[list[
         "p (paired)": lambda r: f"{r['p_value']:.3f}",
         "seeds a > b / a < b / pairs": lambda r: f"{r['wins']} / {r['losses']} / {r['n_pairs']}",
     }
-    headers, rows, right = _shown(data, ["steps", "env", "a", "b"], cells)
+    headers, rows, right = _shown(data, keys, cells)
     return headers, _steps_first(rows, right), right
 
 
@@ -314,16 +315,10 @@ def _zero_shot_paired_table(runs: Runs, args: argparse.Namespace) -> Table:
     from rsd import analysis
 
     data = analysis.paired_at_steps(runs, args.at_steps, args.by, score="ar")
-    cells = {
-        "a - b": lambda r: f"{r['mean_diff']:+.3f}",
-        "95 % CI": lambda r: fmt_interval(r["ci_low"], r["ci_high"], 3),
-        "p (paired)": lambda r: f"{r['p_value']:.3f}",
-        "seeds a > b / a < b / pairs": lambda r: f"{r['wins']} / {r['losses']} / {r['n_pairs']}",
-    }
-    headers, rows, right = _shown(data, ["steps", "env", "success_rule", "a", "b"], cells)
+    headers, rows, right = _paired_rows(data, 3, ("steps", "env", "success_rule", "a", "b"))
     title = ("Zero-shot AR, groups (with their protocol) compared seed by seed: mean difference, bootstrap interval, "
              "exact sign-flip test")
-    return Table("zero-shot-paired", title, data, headers, _steps_first(rows, right), right)
+    return Table("zero-shot-paired", title, data, headers, rows, right)
 
 
 def _eval_cover_table(runs: Runs, args: argparse.Namespace) -> Table:
